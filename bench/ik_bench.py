@@ -1,17 +1,672 @@
-#!/usr/bin/env python3
-"""IK benchmark (TRAC-IK's protocol), peers side by side: see bench/README.md.
+"""IK benchmark on TRAC-IK's protocol, with optional peers in the same run.
 
-Same as ``residual-ik bench``; run it from the bench venv to include the peers:
-    .venv-bench/bin/python bench/ik_bench.py --quick
+Protocol (Beeson & Ames, TRAC-IK, 2015): for each robot, N joint vectors are drawn uniform
+within the joint limits from a fixed RNG seed; the target is FK(q); every solver starts
+from the middle of the limits (``robot.mid``). A sample succeeds when
+
+* the solve's wall time, measured here with ``time.perf_counter`` around the call, is
+  within the budget (5 ms by default): a slower answer is a failure, and
+* an independent FK check of the returned joints (``robot.fk``, never the solver's own
+  numbers) gives position error <= 1e-5 m and orientation error <= 1e-5 rad, and
+* the joints lie within the limits of every limited joint (violations are also counted).
+
+Peers, when installed (they are optional bench extras): TRAC-IK through the ``pytracik``
+wheel, and the Robotics Toolbox's C++ ``ik_LM``. Both get the same kinematics through the
+URDF of ``ros2_residual_ik.urdf.robot_to_urdf``, checked against our FK before use. The
+solvers run interleaved sample by sample (the order rotates), so that the machine's noise
+falls on all of them alike.
+
+The first calls of our solver compile numba kernels; ``warmup`` targets (not timed, drawn
+from another RNG stream) are solved by every solver first.
+
+Only numpy and the package itself are imported at module level; pytracik,
+roboticstoolbox and matplotlib are imported inside the functions that use them.
 """
+import argparse
+import datetime
+import json
+import os
+import platform
 import sys
+import tempfile
+import time
+import zlib
 from pathlib import Path
 
+import numpy as np
+
 try:
-    from ros2_residual_ik.benchmark import main
+    import ros2_residual_ik  # noqa: F401
 except ImportError:  # run from a checkout without the package installed
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from ros2_residual_ik.benchmark import main
+from ros2_residual_ik import load_robot, solve  # noqa: E402
+from ros2_residual_ik.config import find_robot_config  # noqa: E402
+from ros2_residual_ik.oracle import check_solution, pose_errors  # noqa: E402
+from ros2_residual_ik.transforms import matrix_to_quaternion  # noqa: E402
+from ros2_residual_ik.urdf import robot_to_urdf  # noqa: E402
+
+DEFAULT_ROBOTS = ("panda", "iiwa14", "ur5", "puma560", "seed_7dof")
+DEFAULT_N = 2000
+QUICK_N = 200
+DEFAULT_SEED = 42
+DEFAULT_BUDGET = 0.005
+POSITION_TOLERANCE = 1e-5
+ORIENTATION_TOLERANCE = 1e-5
+DEFAULT_WARMUP = 20
+PEERS = ("trac_ik", "rtb_ik_lm")
+OURS = "residual_ik"
+FK_AGREEMENT = 1e-9  # a peer's FK must match ours to this (m and rad) before it is used
+
+
+def sample_problems(robot, n, seed):
+    """n joint vectors uniform within the limits and their FK targets. The stream depends
+    on (seed, robot name) only, so it does not change with the list of robots."""
+    rng = np.random.default_rng([int(seed), zlib.crc32(robot.name.encode())])
+    qs = np.array([robot.random_q(rng) for _ in range(n)]).reshape(n, robot.n)
+    targets = np.array([robot.fk(q) for q in qs]).reshape(n, 4, 4)
+    return qs, targets
+
+
+# --------------------------------------------------------------------------------------
+# Solver adapters: prepare(target) is untimed input conversion; solve(prepared, seed) is
+# the timed call and returns (q or None, claimed success, iterations, restarts, status).
+# --------------------------------------------------------------------------------------
+class OursAdapter:
+    name = OURS
+
+    def __init__(self, robot, budget, tolerance=POSITION_TOLERANCE, options=None):
+        self._solve = solve
+        self.robot = robot
+        self.budget = budget
+        self.tolerance = tolerance
+        self.options = dict(options or {})
+        self.description = "ros2_residual_ik.solve"
+
+    def prepare(self, target):
+        return target
+
+    def solve(self, target, seed):
+        r = self._solve(self.robot, target, seed=seed, tolerance=self.tolerance,
+                        timeout=self.budget, **self.options)
+        status = getattr(r.status, "value", r.status)  # a str enum -> "timeout"
+        return r.q, bool(r.success), r.iterations, r.restarts, str(status)
+
+
+class TracIKAdapter:
+    """TRAC-IK (pytracik's binding of trac_ik_lib), Speed mode, its 5 ms default timeout
+    and eps = 1e-5. TRAC-IK accepts a pose when each component of KDL's twist difference
+    is within eps, so its accepted answers can be up to sqrt(3) eps off in norm; the
+    independent check here applies the benchmark's norms to them like to any other."""
+    name = "trac_ik"
+
+    def __init__(self, robot, urdf, budget, eps=POSITION_TOLERANCE):
+        import pytracik  # noqa: F401  (optional bench extra)
+        self._pt = pytracik
+        self.robot = robot
+        self._ik = pytracik.TRAC_IK(robot.base_frame, robot.tip_frame, urdf, float(budget),
+                                    float(eps), pytracik.SolveType.Speed)
+        dof = pytracik.get_num_joints(self._ik)
+        if dof != robot.n:
+            raise RuntimeError(f"TRAC-IK found {dof} joints between {robot.base_frame} and "
+                               f"{robot.tip_frame}, expected {robot.n}")
+        self.description = (f"pytracik {_version('pytracik')} (TRAC-IK, Speed, "
+                            f"timeout {budget * 1e3:g} ms, eps {eps:g})")
+
+    def fk(self, q):
+        return np.asarray(self._pt.fk(self._ik, np.asarray(q, dtype=float)))
+
+    def prepare(self, target):
+        x, y, z, w = matrix_to_quaternion(target[:3, :3])
+        p = target[:3, 3]
+        return (float(p[0]), float(p[1]), float(p[2]), float(x), float(y), float(z), float(w))
+
+    def solve(self, prepared, seed):
+        r = self._pt.ik(self._ik, seed, *prepared)
+        ok = r[0] >= 0
+        return (np.asarray(r[1:], dtype=float) if ok else None), bool(ok), None, None, \
+            ("found" if ok else "no_solution")
+
+
+class RTBAdapter:
+    """Robotics Toolbox for Python: the C++ Levenberg-Marquardt ``ETS.ik_LM`` on the ETS
+    read from the same URDF. Its tolerance is on E = 0.5 e^T e (e: position error and
+    angle-axis error); tol = 5e-11 makes E <= tol imply both errors <= 1e-5. It has no
+    timeout: ilimit iterations per search, slimit searches (random restarts)."""
+    name = "rtb_ik_lm"
+
+    def __init__(self, robot, urdf, budget, tol=5e-11, ilimit=30, slimit=100):
+        import roboticstoolbox as rtb  # optional bench extra
+        from roboticstoolbox.models.URDF.URDFRobot import URDF_file
+        self.robot = robot
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+            f.write(urdf)
+            path = f.name
+        try:
+            elinks, name = URDF_file(path)[:2]
+        finally:
+            os.unlink(path)
+        self._robot = rtb.Robot(elinks, name=name)
+        self.ets = self._robot.ets(start=robot.base_frame, end=robot.tip_frame)
+        if self.ets.n != robot.n:
+            raise RuntimeError(f"the toolbox's ETS has {self.ets.n} joints, expected {robot.n}")
+        self.tol, self.ilimit, self.slimit = tol, ilimit, slimit
+        self.description = (f"roboticstoolbox-python {_version('roboticstoolbox-python')} "
+                            f"ETS.ik_LM (C++, chan), tol {tol:g}, ilimit {ilimit}, "
+                            f"slimit {slimit}, joint_limits=True")
+
+    def fk(self, q):
+        return np.asarray(self.ets.eval(np.asarray(q, dtype=float)))
+
+    def prepare(self, target):
+        return np.ascontiguousarray(target, dtype=float)
+
+    def solve(self, target, seed):
+        s = self.ets.ik_LM(target, q0=seed, ilimit=self.ilimit, slimit=self.slimit,
+                           tol=self.tol, joint_limits=True)
+        ok = bool(s.success)
+        return np.asarray(s.q, dtype=float), ok, int(s.iterations), \
+            max(int(s.searches) - 1, 0), ("found" if ok else "no_solution")
+
+
+def _version(dist):
+    try:
+        from importlib.metadata import version
+        return version(dist)
+    except Exception:  # pragma: no cover - metadata missing
+        return "unknown"
+
+
+def fk_agreement(robot, peer, n=50, seed=7):
+    """Largest (position, orientation) difference between a peer's FK and ours over n
+    random joint vectors."""
+    rng = np.random.default_rng(seed)
+    worst = [0.0, 0.0]
+    for _ in range(n):
+        q = robot.random_q(rng)
+        pos, ori = pose_errors(robot.fk(q), peer.fk(q))
+        worst = [max(worst[0], pos), max(worst[1], ori)]
+    return tuple(worst)
+
+
+def make_peers(robot, names, budget, log, tracik_eps=POSITION_TOLERANCE):
+    """The peers that can run on this robot, each checked for FK agreement, and a dict of
+    the reasons the others were skipped."""
+    peers, skipped = [], {}
+    if not names:
+        return peers, skipped
+    try:
+        urdf = robot_to_urdf(robot)
+    except Exception as exc:  # ImportError until urdf.py exists, or an export error
+        for name in names:
+            skipped[name] = f"no URDF export: {type(exc).__name__}: {exc}"
+        log(f"[{robot.name}] peers skipped: no URDF ({exc})")
+        return peers, skipped
+    factories = {"trac_ik": lambda: TracIKAdapter(robot, urdf, budget, eps=tracik_eps),
+                 "rtb_ik_lm": lambda: RTBAdapter(robot, urdf, budget)}
+    for name in names:
+        try:
+            peer = factories[name]()
+        except ImportError as exc:
+            pkg = "pytracik" if name == "trac_ik" else "roboticstoolbox-python"
+            skipped[name] = f"not installed ({exc}); pip install {pkg}"
+            log(f"[{robot.name}] {name} skipped: {pkg} is not installed (bench/README.md)")
+            continue
+        except Exception as exc:
+            skipped[name] = f"{type(exc).__name__}: {exc}"
+            log(f"[{robot.name}] {name} skipped: {exc}")
+            continue
+        pos, ori = fk_agreement(robot, peer)
+        if pos > FK_AGREEMENT or ori > FK_AGREEMENT:
+            skipped[name] = f"FK differs from ours by {pos:.3g} m / {ori:.3g} rad"
+            log(f"[{robot.name}] {name} skipped: {skipped[name]}")
+            continue
+        peer.fk_agreement = (pos, ori)
+        peers.append(peer)
+    return peers, skipped
+
+
+# --------------------------------------------------------------------------------------
+# Running
+# --------------------------------------------------------------------------------------
+def _record(solver, robot, target, seed, budget):
+    prepared = solver.prepare(target)
+    t0 = time.perf_counter()
+    try:
+        q, claimed, iterations, restarts, status = solver.solve(prepared, seed)
+    except Exception as exc:  # a solver raising is a failed sample, recorded as such
+        elapsed = time.perf_counter() - t0
+        q, claimed, iterations, restarts, status = None, False, None, None, \
+            f"raised {type(exc).__name__}"
+    else:
+        elapsed = time.perf_counter() - t0
+    check = check_solution(robot, target, q, POSITION_TOLERANCE, ORIENTATION_TOLERANCE)
+    in_time = elapsed <= budget
+    success = check.accurate and not check.limit_violation and in_time
+    if success:
+        outcome = "success"
+    elif not claimed:
+        outcome = status if status not in ("found", "success", "converged") else "not_found"
+    elif not check.accurate:
+        outcome = "inaccurate"
+    elif check.limit_violation:
+        outcome = "limit_violation"
+    else:
+        outcome = "over_budget"
+    return {"time": elapsed, "success": success, "claimed": claimed,
+            "accurate": check.accurate, "limit_violation": check.limit_violation,
+            "position_error": check.position_error,
+            "orientation_error": check.orientation_error,
+            "limit_excess": check.limit_excess,
+            "iterations": iterations, "restarts": restarts, "status": status,
+            "outcome": outcome}
+
+
+def summarize(records, budget):
+    """Summary of one solver's records on one robot."""
+    n = len(records)
+    t = np.array([r["time"] for r in records])
+    it = [r["iterations"] for r in records if r["iterations"] is not None]
+    rs = [r["restarts"] for r in records if r["restarts"] is not None]
+    outcomes, statuses = {}, {}
+    for r in records:
+        outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
+        if not r["success"]:
+            statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    successes = int(sum(r["success"] for r in records))
+    ok_t = t[[r["success"] for r in records]] if n else t
+    return {
+        "n": n,
+        "successes": successes,
+        "success_rate": successes / n if n else float("nan"),
+        "claimed_success_rate": sum(r["claimed"] for r in records) / n if n else float("nan"),
+        "accurate_rate": sum(r["accurate"] for r in records) / n if n else float("nan"),
+        "median_time": float(np.median(t)) if n else float("nan"),
+        "mean_time": float(np.mean(t)) if n else float("nan"),
+        "p99_time": float(np.percentile(t, 99)) if n else float("nan"),
+        "median_time_successes": float(np.median(ok_t)) if len(ok_t) else float("nan"),
+        "mean_iterations": float(np.mean(it)) if it else None,
+        "mean_restarts": float(np.mean(rs)) if rs else None,
+        "limit_violations": int(sum(r["limit_violation"] for r in records)),
+        "max_limit_excess": float(max([r["limit_excess"] for r in records], default=0.0)),
+        "first_attempt_successes": int(sum(r["success"] and r["restarts"] == 0
+                                           for r in records)),
+        "mean_restarts_successes": float(np.mean([r["restarts"] for r in records
+                                                  if r["success"] and r["restarts"] is not None]))
+        if any(r["success"] and r["restarts"] is not None for r in records) else None,
+        "inaccurate_claims": {"count": int(sum(r["claimed"] and not r["accurate"]
+                                               for r in records)),
+                              "max_position_error": _max_err(records, "position_error"),
+                              "max_orientation_error": _max_err(records, "orientation_error")},
+        "over_budget": int(sum(r["time"] > budget for r in records)),
+        "outcomes": outcomes,
+        "failure_statuses": statuses,
+    }
+
+
+def _max_err(records, key):
+    v = [r[key] for r in records if r["claimed"] and not r["accurate"]
+         and np.isfinite(r[key])]
+    return float(max(v)) if v else None
+
+
+def success_vs_budget(times, successes_ignoring_time, budgets):
+    """Success rate at each budget b: accurate, within limits, and time <= b."""
+    t = np.asarray(times)
+    ok = np.asarray(successes_ignoring_time, dtype=bool)
+    return [float(np.mean(ok & (t <= b))) if len(t) else float("nan") for b in budgets]
+
+
+def run_robot(robot, n, seed, budget, peer_names, warmup, log, options=None,
+              tracik_eps=POSITION_TOLERANCE):
+    skipped = {}
+    solvers = [OursAdapter(robot, budget, options=options)]
+    peers, skipped_peers = make_peers(robot, peer_names, budget, log, tracik_eps)
+    skipped.update(skipped_peers)
+    solvers += peers
+    if not solvers:
+        raise RuntimeError(f"no solver to run on {robot.name}: {skipped}")
+    # Warm-up (numba compiles on the first calls): untimed targets from another stream.
+    if warmup:
+        wq, wt = sample_problems(robot, warmup, seed + 1_000_003)
+        for s in solvers:
+            for T in wt:
+                try:
+                    s.solve(s.prepare(T), robot.mid.copy())
+                except Exception:
+                    pass
+    qs, targets = sample_problems(robot, n, seed)
+    records = {s.name: [] for s in solvers}
+    step = max(1, n // 10)
+    t_start = time.perf_counter()
+    for i in range(n):
+        k = i % len(solvers)
+        for s in solvers[k:] + solvers[:k]:  # rotate the order: no solver always first
+            records[s.name].append(_record(s, robot, targets[i], robot.mid.copy(), budget))
+        if (i + 1) % step == 0 or i + 1 == n:
+            parts = []
+            for s in solvers:
+                rec = records[s.name]
+                rate = 100.0 * sum(r["success"] for r in rec) / len(rec)
+                med = 1e3 * float(np.median([r["time"] for r in rec]))
+                parts.append(f"{s.name} {rate:.1f}% med {med:.3f} ms")
+            log(f"[{robot.name}] {i + 1}/{n} ({100 * (i + 1) // n}%) "
+                f"{time.perf_counter() - t_start:.1f} s: " + "; ".join(parts))
+    out = {"n_joints": robot.n, "joint_names": robot.joint_names,
+           "base_frame": robot.base_frame, "tip_frame": robot.tip_frame,
+           "config": str(robot.source), "solvers": {}, "skipped_peers": skipped,
+           "comparison": {}}
+    for s in solvers:
+        rec = records[s.name]
+        entry = {"description": s.description, **summarize(rec, budget),
+                 "samples": {
+                     "time": [r["time"] for r in rec],
+                     "success": [r["success"] for r in rec],
+                     "success_ignoring_time": [r["accurate"] and not r["limit_violation"]
+                                               for r in rec],
+                     "position_error": [r["position_error"] for r in rec],
+                     "orientation_error": [r["orientation_error"] for r in rec],
+                     "outcome": [r["outcome"] for r in rec]}}
+        if hasattr(s, "fk_agreement"):
+            entry["fk_agreement"] = {"position": s.fk_agreement[0],
+                                     "orientation": s.fk_agreement[1]}
+        out["solvers"][s.name] = entry
+    o = out["solvers"].get(OURS)
+    for p in peers if o is not None else []:
+        e = out["solvers"][p.name]
+        out["comparison"][p.name] = {
+            "median_time_ratio": o["median_time"] / e["median_time"]
+            if e["median_time"] > 0 else float("nan"),
+            "mean_time_ratio": o["mean_time"] / e["mean_time"]
+            if e["mean_time"] > 0 else float("nan"),
+            "success_rate_difference": o["success_rate"] - e["success_rate"]}
+    return out
+
+
+def run_benchmark(robots=DEFAULT_ROBOTS, n=DEFAULT_N, seed=DEFAULT_SEED,
+                  budget=DEFAULT_BUDGET, peers=PEERS, warmup=DEFAULT_WARMUP,
+                  out_dir=None, plot=True, log=None, options=None, command=None,
+                  tracik_eps=POSITION_TOLERANCE):
+    """Run the benchmark; returns the results dict and, with out_dir, writes
+    results.json, results.md and (matplotlib permitting) success_vs_budget.png there."""
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    results = {"meta": _meta(n, seed, budget, warmup, peers, options, command),
+               "robots": {}}
+    results["meta"]["tracik_eps"] = tracik_eps
+    results["meta"]["load_average_start"] = _loadavg()
+    for name in robots:
+        path = find_robot_config(name)
+        robot = load_robot(path)
+        log(f"[{robot.name}] {robot.n} joints from {path}; N={n}, seed={seed}, "
+            f"budget {budget * 1e3:g} ms, warm-up {warmup}")
+        results["robots"][robot.name] = run_robot(robot, n, seed, budget, list(peers),
+                                                  warmup, log, options, tracik_eps)
+    results["meta"]["load_average_end"] = _loadavg()
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with open(out_dir / "results.json", "w", encoding="utf-8") as f:
+            json.dump(results, f, indent=1, allow_nan=True)
+        md = markdown_table(results)
+        (out_dir / "results.md").write_text(md, encoding="utf-8")
+        written = [out_dir / "results.json", out_dir / "results.md"]
+        if plot:
+            png = plot_success_vs_budget(results, out_dir / "success_vs_budget.png", log)
+            if png:
+                written.append(png)
+        log("wrote " + ", ".join(str(w) for w in written))
+    return results
+
+
+def _loadavg():
+    """1, 5 and 15 minute load averages (the machine is shared: other work slows every
+    solver, TRAC-IK's two threads most)."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
+
+
+def _git_state():
+    """Commit of the checkout the package runs from, and its modified files (the solver
+    may be measured with uncommitted changes)."""
+    import subprocess
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], check=True,
+                              capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                "--untracked-files=no"], check=True, capture_output=True,
+                               text=True, timeout=10).stdout.split("\n")
+        return {"commit": head, "modified": [d[3:] for d in dirty if d.strip()]}
+    except Exception:
+        return None
+
+
+def _meta(n, seed, budget, warmup, peers, options, command):
+    import numba
+    import scipy
+    return {
+        "git": _git_state(),
+        "protocol": "TRAC-IK: uniform random q within limits, target FK(q), seed = middle "
+                    "of limits; success = independent FK check pos <= 1e-5 m and "
+                    "orientation <= 1e-5 rad, within limits, wall time <= budget",
+        "n": n, "rng_seed": seed, "budget": budget, "warmup": warmup,
+        "position_tolerance": POSITION_TOLERANCE,
+        "orientation_tolerance": ORIENTATION_TOLERANCE,
+        "peers_requested": list(peers), "solver_options": dict(options or {}),
+        "command": command,
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "host": {"python": platform.python_version(), "machine": platform.machine(),
+                 "cpus": os.cpu_count(), "platform": platform.platform()},
+        "versions": {"ros2_residual_ik": _version("ros2_residual_ik"),
+                     "numpy": np.__version__, "scipy": scipy.__version__,
+                     "numba": numba.__version__,
+                     "pytracik": _version("pytracik"),
+                     "roboticstoolbox-python": _version("roboticstoolbox-python")},
+    }
+
+
+# --------------------------------------------------------------------------------------
+# Output
+# --------------------------------------------------------------------------------------
+def _fmt(x, scale=1.0, digits=3):
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "–"
+    return f"{x * scale:.{digits}f}"
+
+
+def _git_note(meta):
+    g = meta.get("git")
+    if not g:
+        return ""
+    mods = [m for m in g["modified"] if m.startswith("ros2_residual_ik/")
+            and not m.endswith("benchmark.py")]
+    return f", commit {g['commit'][:7]}" + (f" + uncommitted {', '.join(mods)}" if mods else "")
+
+
+def _load_note(meta):
+    a, b = meta.get("load_average_start"), meta.get("load_average_end")
+    return f", load average {a[0]:g} at start, {b[0]:g} at end" if a and b else ""
+
+
+def _sci(x):
+    return "–" if x is None else f"{x:.3g}"
+
+
+def markdown_table(results):
+    m = results["meta"]
+    lines = [f"IK benchmark: N = {m['n']} per robot, RNG seed {m['rng_seed']}, budget "
+             f"{m['budget'] * 1e3:g} ms, tolerance {m['position_tolerance']:g} m / "
+             f"{m['orientation_tolerance']:g} rad (independent FK), seed = middle of "
+             f"limits, warm-up {m['warmup']} solves per solver excluded from timing. "
+             f"{m['date']}, {m['host']['cpus']} CPUs" + _git_note(m) + _load_note(m)
+             + ".", "",
+             "| robot | solver | success % | own claim % | median ms | mean ms | p99 ms | "
+             "mean iter | mean restarts | limit viol. | failures |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for rname, r in results["robots"].items():
+        for sname, s in r["solvers"].items():
+            fails = ", ".join(f"{k} {v}" for k, v in sorted(s["outcomes"].items(),
+                                                             key=lambda kv: -kv[1])
+                              if k != "success") or "–"
+            lines.append(
+                f"| {rname} ({r['n_joints']}) | {sname} | {100 * s['success_rate']:.2f} | "
+                f"{100 * s['claimed_success_rate']:.2f} | "
+                f"{_fmt(s['median_time'], 1e3)} | {_fmt(s['mean_time'], 1e3)} | "
+                f"{_fmt(s['p99_time'], 1e3)} | {_fmt(s['mean_iterations'], 1, 1)} | "
+                f"{_fmt(s['mean_restarts'], 1, 2)} | {s['limit_violations']} | {fails} |")
+    comp = [(rname, p, c) for rname, r in results["robots"].items()
+            for p, c in r["comparison"].items()]
+    if comp:
+        lines += ["", "| robot | peer | median time ours/peer | mean time ours/peer | "
+                  "success ours − peer (pp) |", "|---|---|---:|---:|---:|"]
+        for rname, p, c in comp:
+            lines.append(f"| {rname} | {p} | {_fmt(c['median_time_ratio'], 1, 2)} | "
+                         f"{_fmt(c['mean_time_ratio'], 1, 2)} | "
+                         f"{100 * c['success_rate_difference']:+.2f} |")
+    notes = []
+    for rname, r in results["robots"].items():
+        for sname, s in r["solvers"].items():
+            if s["limit_violations"]:
+                notes.append(f"- {rname} {sname}: {s['limit_violations']} limit violations, "
+                             f"at most {s['max_limit_excess']:.3g} outside a limit")
+            bad = s["inaccurate_claims"]
+            if bad["count"]:
+                notes.append(f"- {rname} {sname}: {bad['count']} answers reported as "
+                             "solutions failed the independent check (worst "
+                             f"{_sci(bad['max_position_error'])} m, "
+                             f"{_sci(bad['max_orientation_error'])} rad)")
+    if notes:
+        lines += [""] + notes
+    skipped = [(rname, p, why) for rname, r in results["robots"].items()
+               for p, why in r["skipped_peers"].items()]
+    if skipped:
+        lines += [""] + [f"- {rname}: {p} skipped: {why}" for rname, p, why in skipped]
+    lines += ["", "success %: independent FK check, within limits and within the budget. "
+              "own claim %: the solver said it found a solution (its own tolerance, any "
+              "time). Times are wall time of every sample, failures included."]
+    lines += ["", "Solvers: " + "; ".join(sorted({f"{k}: {s['description']}"
+                                                  for r in results["robots"].values()
+                                                  for k, s in r["solvers"].items()}))]
+    return "\n".join(lines) + "\n"
+
+
+def plot_success_vs_budget(results, path, log=print):
+    """Success rate against time budget per robot (one panel each), from the recorded
+    per-sample times. Returns the path, or None when matplotlib is missing."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        log("plot skipped: matplotlib is not installed (pip install matplotlib, or "
+            "pip install -e .[bench])")
+        return None
+    budget = results["meta"]["budget"]
+    budgets = np.geomspace(2e-5, budget, 120)
+    names = list(results["robots"])
+    cols = min(3, len(names)) or 1
+    rows = (len(names) + cols - 1) // cols or 1
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    for ax, rname in zip(axes.flat, names):
+        for sname, s in results["robots"][rname]["solvers"].items():
+            rate = success_vs_budget(s["samples"]["time"],
+                                     s["samples"]["success_ignoring_time"], budgets)
+            ax.plot(budgets * 1e3, np.array(rate) * 100, label=sname)
+        ax.set_xscale("log")
+        ax.set_title(rname)
+        ax.set_xlabel("time budget [ms]")
+        ax.set_ylabel("success [%]")
+        ax.set_ylim(0, 101)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    for ax in list(axes.flat)[len(names):]:
+        ax.axis("off")
+    fig.suptitle(f"IK success vs time budget (N={results['meta']['n']}, each solver's own "
+                 f"timeout {budget * 1e3:g} ms)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+# --------------------------------------------------------------------------------------
+# Command line
+# --------------------------------------------------------------------------------------
+def add_arguments(parser):
+    parser.add_argument("--robots", default=",".join(DEFAULT_ROBOTS),
+                        help="comma-separated robot names (config/<name>.yaml) or config "
+                             f"paths (default: {','.join(DEFAULT_ROBOTS)})")
+    parser.add_argument("-n", "--samples", type=int, default=None,
+                        help=f"random targets per robot (default {DEFAULT_N})")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"smoke run with N={QUICK_N} (unless -n is given)")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
+                        help=f"RNG seed of the targets (default {DEFAULT_SEED})")
+    parser.add_argument("--budget", type=float, default=DEFAULT_BUDGET * 1e3,
+                        help="time budget per solve in ms, also every solver's timeout "
+                             f"(default {DEFAULT_BUDGET * 1e3:g})")
+    parser.add_argument("--warmup", type=int, default=DEFAULT_WARMUP,
+                        help="untimed solves per solver and robot before timing, so that "
+                             f"numba's JIT compile is excluded (default {DEFAULT_WARMUP}; "
+                             "0 includes it)")
+    parser.add_argument("--peers", default="auto",
+                        help="comma-separated peers among " + ", ".join(PEERS)
+                             + "; 'auto' (default) = all, skipping those not installed; "
+                               "'none' = ours only")
+    parser.add_argument("--tracik-eps", type=float, default=POSITION_TOLERANCE,
+                        help="TRAC-IK's eps (bound on each twist component; default "
+                             f"{POSITION_TOLERANCE:g}, its own default)")
+    parser.add_argument("--out", default=None,
+                        help="output folder (default bench/results/<date-time>)")
+    parser.add_argument("--no-plot", action="store_true", help="skip the matplotlib plot")
+    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                        help="extra option passed to our solve() (repeatable)")
+    return parser
+
+
+def _parse_value(text):
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def run_from_args(args, command=None):
+    n = args.samples if args.samples is not None else (QUICK_N if args.quick else DEFAULT_N)
+    peers = [] if args.peers == "none" else (
+        list(PEERS) if args.peers == "auto" else [p.strip() for p in args.peers.split(",")
+                                                 if p.strip()])
+    unknown = [p for p in peers if p not in PEERS]
+    if unknown:
+        raise SystemExit(f"unknown peer(s) {unknown}; choose among {', '.join(PEERS)}")
+    options = {}
+    for kv in args.option:
+        key, _, value = kv.partition("=")
+        options[key] = _parse_value(value)
+    out = args.out
+    if out is None:
+        root = Path(__file__).resolve().parent.parent
+        base = root / "bench" / "results" if (root / "bench").is_dir() \
+            else Path.cwd() / "bench_results"
+        out = base / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    results = run_benchmark(robots=[r.strip() for r in args.robots.split(",") if r.strip()],
+                            n=n, seed=args.seed, budget=args.budget / 1e3, peers=peers,
+                            warmup=args.warmup, out_dir=out, plot=not args.no_plot,
+                            options=options, command=command, tracik_eps=args.tracik_eps)
+    print(markdown_table(results))
+    return 0
+
+
+def main(argv=None):
+    parser = add_arguments(argparse.ArgumentParser(
+        prog="bench/ik_bench.py",
+        description="IK benchmark on TRAC-IK's protocol, with TRAC-IK and the Robotics "
+                    "Toolbox side by side when installed (see bench/README.md)."))
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return run_from_args(parser.parse_args(argv),
+                         command=" ".join(["bench/ik_bench.py"] + argv))
+
 
 if __name__ == "__main__":
     sys.exit(main())

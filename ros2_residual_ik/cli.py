@@ -1,4 +1,4 @@
-"""``residual-ik``: offline IK (no ROS needed), the paper's example, the benchmark, and a
+"""``residual-ik``: offline IK (no ROS needed), the paper's example, and a
 client for the running node (``call``, ``send-target``)."""
 import argparse
 import json
@@ -6,6 +6,8 @@ import os
 import sys
 
 import numpy as np
+
+from .config import find_robot_config
 
 EXIT_OK = 0
 EXIT_NO_SOLUTION = 1
@@ -73,19 +75,9 @@ def cmd_solve(args):
     return EXIT_OK if result.success else EXIT_NO_SOLUTION
 
 
-def _default_config(name):
-    here = os.path.dirname(os.path.abspath(__file__))
-    for base in (os.path.join(here, "..", "config"),
-                 os.path.join(sys.prefix, "share", "ros2_residual_ik", "config")):
-        path = os.path.join(base, name)
-        if os.path.isfile(path):
-            return os.path.normpath(path)
-    raise ValueError(f"cannot find config/{name}; pass --robot PATH")
-
-
 def cmd_paper_example(args):
     from . import load_robot, paper
-    robot = load_robot(args.robot or _default_config("seed_7dof.yaml"))
+    robot = load_robot(find_robot_config(args.robot or "seed_7dof"))
     out = paper.run(robot)
     res = out["result"]
     if args.json:
@@ -138,12 +130,6 @@ def build_parser():
     p.add_argument("--robot", help="default: config/seed_7dof.yaml")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_paper_example)
-
-    from . import benchmark
-    p = sub.add_parser("bench", help="IK benchmark (TRAC-IK protocol) with peers")
-    benchmark.add_arguments(p)
-    p.set_defaults(func=lambda a: benchmark.run_from_args(
-        a, command=" ".join(["residual-ik"] + sys.argv[1:])))
 
     from . import client
     client.add_client_commands(sub)

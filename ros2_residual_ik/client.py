@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import find_robot_config
+from .errors import ConfigError
 from .transforms import matrix_to_quaternion, quaternion_to_matrix
 
 EXIT_OK = 0
@@ -38,7 +40,7 @@ EXIT_INTERRUPTED = 130
 
 DEFAULT_SERVICE = "/solve_ik"
 DEFAULT_TOPIC = "target_pose"
-DEFAULT_CONFIG = "config/seed_7dof.yaml"
+DEFAULT_CONFIG = "seed_7dof.yaml"
 
 # The numerical example of Goldenberg, Benhabib & Fenton (1985), Section V: the target is
 # the pose the seed_7dof robot reaches at theta(1); the solve starts at theta(0).
@@ -182,24 +184,13 @@ def transform_to_pose(transform):
 # --------------------------------------------------------------------------------------
 
 def find_config(path=None):
-    """The robot parameter file: ``path`` if given, else config/seed_7dof.yaml found
-    relative to the working directory, the source tree, or the installed package share."""
-    if path:
-        p = Path(path)
-        if not p.is_file():
-            raise ClientError(f"--config: no such file: {path}")
-        return p
-    candidates = [Path.cwd() / DEFAULT_CONFIG,
-                  Path(__file__).resolve().parent.parent / DEFAULT_CONFIG]
+    """The robot parameter file: ``path`` if given, else the shipped seed_7dof.yaml."""
+    if path and not Path(path).is_file():
+        raise ClientError(f"--config: no such file: {path}")
     try:
-        from ament_index_python.packages import get_package_share_directory
-        candidates.append(Path(get_package_share_directory("ros2_residual_ik")) / DEFAULT_CONFIG)
-    except Exception:  # not installed with ament, or ament_index missing
-        pass
-    for p in candidates:
-        if p.is_file():
-            return p
-    raise ClientError(f"cannot find {DEFAULT_CONFIG}; pass --config PATH")
+        return find_robot_config(path or DEFAULT_CONFIG)
+    except ConfigError as exc:
+        raise ClientError(f"{exc}; pass --config PATH") from None
 
 
 def paper_example(config=None):

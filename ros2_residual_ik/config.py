@@ -4,6 +4,8 @@ The same file serves ``load_robot`` here and the node through ``--params-file``.
 maps (``solver:``, ``trajectory:``) are ROS's dotted parameter names.
 """
 import os
+import sys
+from pathlib import Path
 
 import numpy as np
 import yaml
@@ -12,6 +14,35 @@ from .errors import ConfigError, EmptyChainError
 from .robot import Joint, Robot, dh_chain, joint_transform, xyz_rpy_transform
 
 KINEMATICS = ("dh", "modified_dh", "urdf")
+PACKAGE = "ros2_residual_ik"
+
+
+def config_dirs() -> list[Path]:
+    """Where the shipped robot files are: ./config, the source tree's config/, and the
+    installed package's share/ros2_residual_ik/config (ament index, then sys.prefix)."""
+    dirs = [Path.cwd() / "config", Path(__file__).resolve().parent.parent / "config"]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        dirs.append(Path(get_package_share_directory(PACKAGE)) / "config")
+    except Exception:  # not installed with ament, or ament_index missing
+        pass
+    dirs.append(Path(sys.prefix) / "share" / PACKAGE / "config")
+    return dirs
+
+
+def find_robot_config(name) -> Path:
+    """The robot file for a path, a file name ('panda.yaml') or a robot name ('panda'),
+    searched in ``config_dirs()``."""
+    p = Path(name)
+    if p.is_file():
+        return p
+    file_name = p.name if p.suffix in (".yaml", ".yml", ".urdf") else f"{p.name}.yaml"
+    candidates = [d / file_name for d in config_dirs()]
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise ConfigError(f"no robot file {name!r} (looked in "
+                      f"{', '.join(str(c.parent) for c in candidates)})")
 
 
 def flatten(tree, prefix=""):

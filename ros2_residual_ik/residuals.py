@@ -1,4 +1,4 @@
-"""Residual vector r(q) of eqs. 3-7 and the pose errors used for the convergence check.
+"""Residual vector r(q) of eqs. 3-7 and the rotation angle used for the convergence check.
 
 r = (r_x, r_y, r_z, r_phi, r_theta, r_psi): the position residual in the actual end-effector
 frame (eq. 4) over an orientation residual of R_e = R_a^T R_t, chosen by ``kind``.
@@ -111,12 +111,3 @@ def residual_into(Ra, pa, Rt, pt, kind, r, Re):
         psi = np.arctan2(s * Re[0, 2] - c * Re[1, 2], -s * Re[0, 1] + c * Re[1, 1])
         r[3], r[4], r[5] = psi, theta, phi
     return rotation_angle(Re)
-
-
-def pose_errors(T_actual, T_target):
-    """Independent check: position error [m] and rotation angle [rad] between two poses."""
-    Ta = np.asarray(T_actual, dtype=float)
-    Tt = np.asarray(T_target, dtype=float)
-    Re = np.empty((3, 3))
-    relative_rotation(np.ascontiguousarray(Ta[:3, :3]), np.ascontiguousarray(Tt[:3, :3]), Re)
-    return float(np.linalg.norm(Tt[:3, 3] - Ta[:3, 3])), float(rotation_angle(Re))

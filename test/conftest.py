@@ -22,9 +22,9 @@ def robots():
 
 def assert_solution(robot, q, target, tol=1e-5, position_only=False):
     """An IK answer is right when independent FK reaches the target and every limit holds."""
-    from ros2_residual_ik.residuals import pose_errors
+    from ros2_residual_ik.oracle import pose_errors
     q = np.asarray(q)
-    pe, oe = pose_errors(robot.fk(q), target)
+    pe, oe = pose_errors(target, robot.fk(q))
     assert pe <= tol, f"position error {pe:.3e} > {tol}"
     if not position_only:
         assert oe <= tol, f"orientation error {oe:.3e} > {tol}"

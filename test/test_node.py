@@ -31,6 +31,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from ros2_residual_ik import load_robot, solve  # noqa: E402
 from ros2_residual_ik.config import read_parameter_file  # noqa: E402
+from ros2_residual_ik.oracle import pose_errors as oracle_pose_errors  # noqa: E402
 from ros2_residual_ik.node import ResidualIKNode  # noqa: E402
 from ros2_residual_ik.trajectory import synchronized_duration  # noqa: E402
 from ros2_residual_ik.client import pose_stamped_from_matrix  # noqa: E402
@@ -170,10 +171,7 @@ def request_for(T, frame="base_link", seed=None, names=None, **fields):
 
 
 def pose_errors(robot, q, T):
-    F = robot.fk(q)
-    dp = np.linalg.norm(F[:3, 3] - T[:3, 3])
-    R = F[:3, :3].T @ T[:3, :3]
-    return dp, np.arccos(np.clip(0.5 * (np.trace(R) - 1), -1, 1))
+    return oracle_pose_errors(T, robot.fk(q))
 
 
 def goal(robot):

@@ -1,20 +1,26 @@
 """The benchmark's own metrics: the independent FK check and limit-violation counting,
 and a tiny run that writes the JSON. No timing is asserted."""
 import json
+import os
+import sys
 
 import numpy as np
 import pytest
 
-from ros2_residual_ik import benchmark, load_robot
-from ros2_residual_ik.benchmark import (check_solution, limit_violation, pose_errors,
-                                        rotation_angle)
-from ros2_residual_ik.transforms import matrix_to_quaternion as rotation_to_quaternion
-from ros2_residual_ik.robot import joint_transform
+from conftest import ROOT
+
+sys.path.insert(0, os.path.join(ROOT, "bench"))
+import ik_bench as benchmark  # noqa: E402  (bench/ is a tool folder, not a package)
+from ros2_residual_ik import load_robot  # noqa: E402
+from ros2_residual_ik.config import find_robot_config  # noqa: E402
+from ros2_residual_ik.oracle import check_solution, limit_violation, pose_errors  # noqa: E402
+from ros2_residual_ik.transforms import matrix_to_quaternion as rotation_to_quaternion  # noqa: E402
+from ros2_residual_ik.robot import joint_transform  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def robot():
-    return load_robot(benchmark.resolve_robot_config("seed_7dof"))
+    return load_robot(find_robot_config("seed_7dof"))
 
 
 def axis_rotation(axis, angle):
@@ -24,7 +30,9 @@ def axis_rotation(axis, angle):
 @pytest.mark.parametrize("angle", [0.0, 1e-9, 3e-6, 0.3, 2.0, np.pi - 1e-7, np.pi])
 def test_rotation_angle_is_accurate_from_zero_to_pi(angle):
     R = axis_rotation([1.0, -2.0, 0.5], angle)
-    assert rotation_angle(R) == pytest.approx(angle, abs=1e-12, rel=1e-7)
+    T = np.eye(4)
+    T[:3, :3] = R
+    assert pose_errors(np.eye(4), T)[1] == pytest.approx(angle, abs=1e-12, rel=1e-7)
 
 
 def test_pose_errors_measure_position_norm_and_relative_angle():
@@ -43,8 +51,8 @@ def test_pose_errors_measure_position_norm_and_relative_angle():
 def test_independent_check_accepts_the_true_joints(robot):
     q = robot.random_q(np.random.default_rng(1))
     c = check_solution(robot, robot.fk(q), q)
-    assert c["accurate"] and not c["limit_violation"]
-    assert c["position_error"] < 1e-12 and c["orientation_error"] < 1e-12
+    assert c.accurate and not c.limit_violation
+    assert c.position_error < 1e-12 and c.orientation_error < 1e-12
 
 
 def test_independent_check_catches_a_wrong_solution(robot):
@@ -53,13 +61,13 @@ def test_independent_check_catches_a_wrong_solution(robot):
     T = robot.fk(q)
     wrong = q.copy()
     wrong[3] += 1e-4                  # a small joint error moves the tip by ~1e-4
-    assert not check_solution(robot, T, wrong)["accurate"]
+    assert not check_solution(robot, T, wrong).accurate
     # an orientation-only error: rotate the last joint, whose axis passes through the tip
     c = check_solution(robot, T, q + np.r_[np.zeros(robot.n - 1), 2e-5])
-    assert not c["accurate"] and c["orientation_error"] == pytest.approx(2e-5, rel=1e-3)
-    assert not check_solution(robot, T, None)["accurate"]
-    assert not check_solution(robot, T, np.full(robot.n, np.nan))["accurate"]
-    assert not check_solution(robot, T, q[:-1])["accurate"]
+    assert not c.accurate and c.orientation_error == pytest.approx(2e-5, rel=1e-3)
+    assert not check_solution(robot, T, None).accurate
+    assert not check_solution(robot, T, np.full(robot.n, np.nan)).accurate
+    assert not check_solution(robot, T, q[:-1]).accurate
 
 
 def test_limit_violations_are_counted_on_limited_joints_only(robot):
@@ -67,7 +75,7 @@ def test_limit_violations_are_counted_on_limited_joints_only(robot):
     assert not limit_violation(robot, q)
     q[2] = robot.upper[2] + 1e-9
     assert limit_violation(robot, q)
-    assert check_solution(robot, robot.fk(q), q)["limit_violation"]
+    assert check_solution(robot, robot.fk(q), q).limit_violation
     q[2] = robot.lower[2]
     assert not limit_violation(robot, q)        # on the limit is within
     records = [{"time": 0.0, "success": False, "claimed": True, "accurate": True,
