@@ -9,8 +9,8 @@ import numpy as np
 from numba import njit
 
 from . import kinematics, steps
-from .errors import InvalidOptionError, InvalidSeedError, InvalidTargetError
-from .objectives import make_objective
+from .errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTargetError
+from .objectives import Objective, make_objective
 from .residuals import RESIDUALS
 
 MODES = ("speed", "distance", "objective")
@@ -60,12 +60,14 @@ class Settings:
     jacobian_refresh: int = 10        # Broyden: recompute the true Jacobian every m iterations
     step_rule: str = "trust_region"   # Steps 3-6 | line_search (27-30) | levenberg_marquardt
     inverse: str = "auto"             # Step 2 Case 1 "generalized" | Case 2 "partitioned"
-    objective: Any = None             # M1 | M2 | M3 | paper | {name: weight} | callable
+    objective: Any = None             # M1 | M2 | M3 | paper | manipulability | {name: w}
+    #                                   | a Python callable f(q, q_start) (Case 1 only)
     limit_strategy: str = "shrink"    # Step 6 step reduction | clamp to the nearest limit
     mode: str = "speed"               # speed | distance | objective
     position_only: bool = False
-    weights: Optional[tuple] = None   # per-axis weights of r (x, y, z, rx, ry, rz)
-    tolerances: Optional[tuple] = None  # per-axis bounds on |r_i| instead of the norms
+    weights: Optional[tuple] = None   # per-axis weights of r (x, y, z, rx, ry, rz), in the
+    #                                   end-effector frame; 0 leaves that axis out
+    tolerances: Optional[tuple] = None  # per-axis bounds on |r_i| (end-effector frame)
     dstep: float = 1e-5               # smallest trust radius (eq. 40)
     dmax: float = 20.0                # largest trust radius
     beta: float = 0.5                 # radius / lambda reduction factor (eq. 40)
@@ -137,18 +139,48 @@ def validate(s, robot):
                     or np.any(a < 0) or np.any(np.isnan(a)):
                 raise InvalidOptionError(f"{name} must be 6 non-negative numbers "
                                          "(x, y, z, rx, ry, rz)")
+    if isinstance(s.max_restarts, bool) or not isinstance(s.max_restarts, (int, np.integer)) \
+            or s.max_restarts < -1:
+        raise InvalidOptionError(f"max_restarts must be an integer >= 0, or -1 for as many "
+                                 f"as the timeout allows, got {s.max_restarts!r}")
+    v = s.seed_limit_tolerance
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+        raise InvalidOptionError(f"seed_limit_tolerance (how far outside a limit a seed is "
+                                 f"clipped rather than refused) must be a finite number "
+                                 f">= 0, got {v!r}")
     if s.inverse == "partitioned" and robot.n <= 6:
         raise InvalidOptionError("the partitioned Jacobian (Case 2) needs n > 6 joints")
+    if s.inverse == "partitioned" and s.objective is None:
+        raise InvalidOptionError("inverse 'partitioned' (Case 2) minimises an objective at "
+                                 "each step (eq. 21): give objective= M1, M2, M3, paper, "
+                                 "manipulability or a {name: weight} dict")
     if s.mode == "objective" and s.objective is None:
         raise InvalidOptionError("mode 'objective' needs an objective")
+    objective = make_objective(s.objective, robot)     # refuses unknown names
+    if objective is not None and not isinstance(objective, Objective) \
+            and use_partitioned(s, robot):
+        raise InvalidOptionError(
+            "a Python callable objective cannot run inside the compiled Case 2 step; use a "
+            "named objective (M1, M2, M3, paper, manipulability, {name: weight}), or "
+            "inverse='generalized' to rank Case 1 solutions with the callable in "
+            "objective mode")
+    if s.residual == "euler" and s.jacobian == "broyden":
+        raise InvalidOptionError(
+            "residual 'euler' (eq. 5) with jacobian 'broyden': the Euler angles jump "
+            "between atan2 branches and are singular at zero tilt, where Broyden's secant "
+            "updates (eqs. 12-14) go wrong; use jacobian 'analytic' (mapped to eq. 5's "
+            "angle rates) or 'numeric'")
     if s.step_rule == "levenberg_marquardt" and use_partitioned(s, robot):
         raise InvalidOptionError("Levenberg-Marquardt is a least-squares step; the paper "
                                  "pairs Case 2 with the trust region or the line search")
 
 
 def use_partitioned(s, robot):
+    """Case 2 or Case 1. ``auto`` takes Case 2 on n > 6 joints when there is an objective,
+    and in distance mode, where Case 2 minimises M2 (the squared joint distance to the
+    seed, eq. 47) at each step."""
     if s.inverse == "auto":
-        return s.objective is not None and robot.n > 6
+        return robot.n > 6 and (s.objective is not None or s.mode == "distance")
     return s.inverse == "partitioned"
 
 
@@ -258,8 +290,11 @@ class _Problem:
             p[steps.P_EPS] = s.epsilon
         else:
             p[steps.P_EPS] = np.inf if s.tolerances is not None else tol * tol
-        p[steps.P_TOL_POS] = np.inf if s.tolerances is not None else tol
-        p[steps.P_TOL_ROT] = np.inf if (s.position_only or s.tolerances is not None) else tol
+        # an axis of weight zero does not count in the success test (end-effector frame)
+        no_position = not np.any(w[:3] > 0)
+        no_rotation = not np.any(w[3:] > 0)
+        p[steps.P_TOL_POS] = np.inf if (no_position or s.tolerances is not None) else tol
+        p[steps.P_TOL_ROT] = np.inf if (no_rotation or s.tolerances is not None) else tol
         p[steps.P_DSTEP] = s.dstep
         p[steps.P_DMAX] = s.dmax
         p[steps.P_BETA] = s.beta
@@ -274,16 +309,52 @@ class _Problem:
         self.tolerances = None if s.tolerances is None else np.asarray(s.tolerances, float)
         self.partitioned = use_partitioned(s, robot)
         self.objective = make_objective(s.objective, robot)
+        # Case 2's objective as compiled weights over objectives.TERMS; in distance mode
+        # without an objective, M2 (eq. 47): the squared joint distance to the seed
+        if isinstance(self.objective, Objective):
+            self.zw = self.objective.weights
+        elif self.partitioned:
+            self.zw = make_objective("M2", robot).weights
+        else:
+            self.zw = np.zeros(4)
+        self.counted = w > 0
 
 
-def _within_axis_tolerances(robot, q, T, tolerances):
-    """Per-axis check: |position residual| and |rotation vector| in the end-effector frame."""
+def _within_axis_tolerances(robot, q, T, tolerances, counted):
+    """Per-axis check: |position residual| and |rotation vector| in the end-effector
+    frame, on the axes that count (weight > 0)."""
     from .residuals import ROTVEC, residual
     Ta = robot.fk(q)
     r = np.empty(6)
     residual(np.ascontiguousarray(Ta[:3, :3]), np.ascontiguousarray(Ta[:3, 3]),
              np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), ROTVEC, r)
-    return bool(np.all(np.abs(r) <= tolerances))
+    return bool(np.all((np.abs(r) <= tolerances) | ~counted))
+
+
+# Case 2: self-motion steps after convergence, each followed by re-convergence, while Z
+# keeps falling (steps.solve_attempt)
+POLISH_ROUNDS = 8
+# objective and distance modes: a restart starts from the best solution so far moved along
+# its self-motion manifold (null space of J) by this much [rad, m] (every other restart;
+# the others are uniform random, to find other branches)
+SELF_MOTION_SPREAD = 0.5
+
+
+def _restart_seed(robot, problem, best, restarts, rng):
+    """The start of the next attempt. Speed mode, or nothing found yet: uniform within the
+    limits. Objective and distance modes after a solution: every other restart starts in
+    the self-motion neighbourhood of the best one, q_best + N xi with N a basis of the null
+    space of J(q_best) and xi ~ N(0, SELF_MOTION_SPREAD^2), clipped into the limits."""
+    if best is None or restarts % 2 == 1 or robot.n <= problem.rows.size:
+        return robot.random_q(rng)
+    q_best = best[1][0]
+    J = robot.jacobian(q_best)[problem.rows]
+    _, _, Vt = np.linalg.svd(J)
+    N = Vt[problem.rows.size:].T
+    q = q_best + N @ rng.normal(0.0, SELF_MOTION_SPREAD, N.shape[1])
+    lo = np.where(robot.limited, robot.lower, -np.inf)
+    hi = np.where(robot.limited, robot.upper, np.inf)
+    return np.clip(q, lo, hi)
 
 
 _HIST_EMPTY = np.empty(0)
@@ -297,7 +368,12 @@ def solve(robot, target, seed=None, tolerance=None, timeout=None, **options):
     and orientation [rad] errors; ``timeout`` is the wall-clock budget [s]. Other options
     are the fields of ``Settings``. Raises InvalidTargetError, InvalidSeedError or
     InvalidOptionError on bad input; otherwise returns an IKResult.
+
+    The first solve in a process loads the compiled kernels (numba's cache, about 0.5 s;
+    a first compile on a new machine takes about 30 s) before its clock starts.
     """
+    if not _kernels_loaded:
+        _load_kernels(robot)
     t0 = time.perf_counter()
     if tolerance is not None:
         options["tolerance"] = tolerance
@@ -311,43 +387,48 @@ def solve(robot, target, seed=None, tolerance=None, timeout=None, **options):
     deadline = t0 + s.timeout
     rng = None
     hist_n = s.max_iterations + 1 if s.history else 0
-    best = None        # (score, q, outcome, G, angle, perr, history) of the best solution
+    best = None        # (score, record) of the best solution
     fallback = None    # lowest-G attempt, returned when nothing converges
     iterations = 0
     restarts = 0
     q_start = q_seed
     last_outcome = None
-    max_iter = s.max_iterations
-    per_iteration = 0.0      # measured cost of one iteration [s], to respect the deadline
+    anytime = s.mode != "speed"
+    polish = POLISH_ROUNDS if problem.partitioned else 0
+    case2 = steps.CASE2 if problem.partitioned else steps.NO_CASE2
     while True:
-        t_attempt = time.perf_counter()
         hG = np.full(hist_n, np.nan) if hist_n else _HIST_EMPTY
         hS = np.full(hist_n, -1, dtype=np.int64) if hist_n else _HIST_EMPTY_I
-        if problem.partitioned:
-            from .redundancy import solve_attempt_partitioned
-            q, outcome, it, G, angle, perr = solve_attempt_partitioned(
-                robot, problem, s, Rt, pt, q_start, q_seed, hG, hS, max_iter)
-        else:
-            q, outcome, it, G, angle, perr = steps.solve_attempt(
+        q, outcome, it, G, angle, perr, _ = steps.solve_attempt(
+            problem.chain, Rt, pt, problem.w, problem.rows, problem.kind, q_start,
+            robot.lower, robot.upper, robot.limited, problem.jacobian, problem.step_rule,
+            problem.limit_rule, s.max_iterations, s.jacobian_refresh, problem.params, hG, hS,
+            case2, problem.zw, q_seed, robot.mid, robot.max_velocity,
+            robot.max_acceleration, polish, deadline)
+        iterations += it
+        if case2 == steps.CASE2 and outcome in (steps.LOCAL_MINIMUM, steps.MAX_ITERATIONS):
+            # a failed Case 2 attempt is retried from the same start with Case 1 steps,
+            # whose solution the Case 2 self-motion steps then polish
+            retry = steps.solve_attempt(
                 problem.chain, Rt, pt, problem.w, problem.rows, problem.kind, q_start,
                 robot.lower, robot.upper, robot.limited, problem.jacobian,
-                problem.step_rule, problem.limit_rule, max_iter, s.jacobian_refresh,
-                problem.params, hG, hS)
-        iterations += it
-        now = time.perf_counter()
-        if it > 0:
-            cost = (now - t_attempt) / it
-            per_iteration = cost if per_iteration == 0.0 else 0.5 * (per_iteration + cost)
+                problem.step_rule, problem.limit_rule, s.max_iterations, s.jacobian_refresh,
+                problem.params, hG, hS, steps.CASE1_THEN_POLISH, problem.zw, q_seed,
+                robot.mid, robot.max_velocity, robot.max_acceleration, polish, deadline)
+            iterations += retry[2]
+            if retry[1] == steps.CONVERGED or retry[3] < G:
+                q, outcome, it, G, angle, perr, _ = retry
+        if outcome == steps.CONVERGED and problem.tolerances is not None \
+                and not _within_axis_tolerances(robot, q, T, problem.tolerances,
+                                                problem.counted):
+            outcome = steps.LOCAL_MINIMUM
         last_outcome = outcome
-        if outcome == steps.CONVERGED and problem.tolerances is not None:
-            if not _within_axis_tolerances(robot, q, T, problem.tolerances):
-                outcome = last_outcome = steps.LOCAL_MINIMUM
         record = (q, outcome, G, angle, perr, (hG, hS, it) if hist_n else None)
         if outcome == steps.CONVERGED:
             if robot.has_continuous:
                 q = robot.wrap(q)
                 record = (q,) + record[1:]
-            if s.mode == "speed":
+            if not anytime:
                 best = (0.0, record)
                 break
             if s.mode == "distance":
@@ -362,17 +443,12 @@ def solve(robot, target, seed=None, tolerance=None, timeout=None, **options):
             fallback = record
         if not s.restarts or (0 <= s.max_restarts <= restarts):
             break
-        # the next attempt gets only the iterations that fit in the time left
-        left = deadline - time.perf_counter()
-        max_iter = s.max_iterations if per_iteration == 0.0 else \
-            min(s.max_iterations, int(left / per_iteration))
-        if left <= 0.0 or max_iter < 1:
+        if time.perf_counter() >= deadline:
             break
         if rng is None:
             rng = np.random.default_rng(s.random_seed)
-        q_start = robot.random_q(rng)
+        q_start = _restart_seed(robot, problem, best, restarts, rng)
         restarts += 1
-    elapsed = time.perf_counter() - t0
     if best is not None:
         q, outcome, G, angle, perr, hist = best[1]
         status = Status.CONVERGED
@@ -380,7 +456,8 @@ def solve(robot, target, seed=None, tolerance=None, timeout=None, **options):
     else:
         q, outcome, G, angle, perr, hist = fallback
         q = robot.wrap(q)
-        if s.restarts and (s.max_restarts < 0 or restarts < s.max_restarts):
+        if last_outcome == steps.DEADLINE or (
+                s.restarts and (s.max_restarts < 0 or restarts < s.max_restarts)):
             status = Status.TIMEOUT
             message = (f"no solution within the {s.timeout * 1e3:g} ms timeout "
                        f"({restarts} restarts); best G = {G:.3g}")
@@ -393,10 +470,30 @@ def solve(robot, target, seed=None, tolerance=None, timeout=None, **options):
         history = [{"G": float(hG[k]), "step": steps.STEP_NAMES[hS[k]] if hS[k] >= 0 else None}
                    for k in range(min(it + 1, len(hG))) if not np.isnan(hG[k])]
     objective = (problem.objective(q, q_seed) if problem.objective is not None else None)
+    elapsed = time.perf_counter() - t0
     return IKResult(q=q, success=status is Status.CONVERGED, status=status,
                     iterations=iterations, restarts=restarts, position_error=float(perr),
                     orientation_error=float(angle), elapsed=elapsed, objective=objective,
                     message=message, history=history)
+
+
+_kernels_loaded = False
+
+
+def _load_kernels(robot):
+    """Load (or compile) every kernel a solve calls, once per process, outside any
+    solve's clock: the iteration now keeps its deadline itself, so a first solve that
+    spent its budget loading code would otherwise time out."""
+    global _kernels_loaded
+    _kernels_loaded = True
+    T = robot.fk(robot.mid)
+    options = {"timeout": 60.0, "restarts": False, "step_rule": "trust_region"}
+    for extra in ({}, {"objective": "M2"} if robot.n > 6 else None):
+        if extra is not None:
+            try:
+                solve(robot, T, **options, **extra)
+            except IKError:      # the robot file's own settings may not allow it
+                pass
 
 
 def warmup(robot, **options):

@@ -9,8 +9,11 @@ the Newton correction is d = J^+ r (eq. 10 with J = -dr/dq).
 import numpy as np
 from numba import njit
 
+from .clock import monotonic
 from .kinematics import fk_into
-from .residuals import residual_into
+from .objectives import objective_value
+from .redundancy import partitioned_correction
+from .residuals import EULER, ROTVEC, residual_into, rotation_vector
 
 # step rules
 TRUST_REGION = 0
@@ -31,6 +34,11 @@ LIMIT_STRATEGIES = {"shrink": SHRINK, "clamp": CLAMP}
 CONVERGED = 0
 LOCAL_MINIMUM = 1
 MAX_ITERATIONS = 2
+DEADLINE = 3      # the attempt ran into the solve's deadline
+# Step 2 of an attempt (solve_attempt's ``case2``)
+NO_CASE2 = 0
+CASE2 = 1
+CASE1_THEN_POLISH = 2
 # step types recorded in the history
 STEP_NEWTON = 0
 STEP_GRADIENT = 1
@@ -48,23 +56,77 @@ N_PARAMS = P_AXIS_TOL + 6
 
 @njit(cache=True)
 def evaluate(chain, q, Rt, pt, w, kind, r, J, want_jacobian):
-    """Weighted residual r (eq. 3) at q, its G (eq. 29), the rotation error angle and the
+    """Weighted residual r (eq. 3) at q, its G (eq. 29), the rotation error and the
     position error; fills J with the weighted analytic Jacobian when asked.
-    ``chain`` is (origins, tip, axes, types, workspace)."""
+    ``chain`` is (origins, tip, axes, types, workspace).
+
+    The errors cover the axes that count: an axis of weight zero (end-effector frame) is
+    left out, as position-only IK leaves the orientation out. With every rotation axis
+    counted (or none) the rotation error is the angle of R_a^T R_t; with some, it is the
+    norm of the counted components of its rotation vector. (With no axis of a kind
+    counted, the whole error of that kind is reported and the tolerance is infinite.)
+
+    For eq. 5's Euler angles the angular rows of J are mapped to the angle rates, so that
+    J matches that residual: J_euler = E^-1 J_omega with E the Z-Y-Z rate matrix."""
     origins, tip, axes, types, ws = chain
+    n = q.shape[0]
     fk_into(origins, tip, axes, types, q, J, want_jacobian, False, ws)
     R = ws[0, :3]
     p = ws[0, 3]
-    angle = residual_into(R, p, Rt, pt, kind, r, ws[2, :3])
+    Re = ws[2, :3]
+    angle = residual_into(R, p, Rt, pt, kind, r, Re)
+    perr2 = 0.0
+    n_pos = 0
+    for i in range(3):
+        if w[i] > 0.0:
+            perr2 += r[i] * r[i]
+            n_pos += 1
+    if n_pos == 0:      # nothing counts: report the whole error (the test ignores it)
+        perr2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    n_rot = 0
+    for i in range(3, 6):
+        if w[i] > 0.0:
+            n_rot += 1
+    if n_rot == 1 or n_rot == 2:
+        rv = ws[1, 0]
+        if kind == ROTVEC:
+            rv[0], rv[1], rv[2] = r[3], r[4], r[5]
+        else:
+            rotation_vector(Re, rv, 0)
+        a2 = 0.0
+        for i in range(3):
+            if w[3 + i] > 0.0:
+                a2 += rv[i] * rv[i]
+        angle = np.sqrt(a2)
+    if want_jacobian and kind == EULER:
+        euler_rate_rows(r[3], r[4], J, n)
     G = 0.0
     for i in range(6):
         r[i] *= w[i]
         G += r[i] * r[i]
         if want_jacobian:
-            for j in range(q.shape[0]):
+            for j in range(n):
                 J[i, j] *= w[i]
-    perr = np.sqrt((pt[0] - p[0]) ** 2 + (pt[1] - p[1]) ** 2 + (pt[2] - p[2]) ** 2)
-    return G, angle, perr
+    return G, angle, np.sqrt(perr2)
+
+
+@njit(cache=True)
+def euler_rate_rows(phi, theta, J, n):
+    """Angular rows of J (end-effector frame) -> Z-Y-Z Euler angle rows of eq. 5.
+    R_e = R_a^T R_t turns by -omega, and Rz(phi) Ry(theta) Rz(psi) turns by
+    E (phi', theta', psi')^T with E = [e_z, Rz(phi) e_y, Rz(phi) Ry(theta) e_z]; in the
+    manipulator sign convention J_euler = E^-1 J_omega. E is singular at theta = 0 (the
+    residual itself is), where 1/sin(theta) is bounded at 1e8."""
+    c, s = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    if abs(st) < 1e-8:
+        st = 1e-8 if st >= 0.0 else -1e-8
+    for j in range(n):
+        wx, wy, wz = J[3, j], J[4, j], J[5, j]
+        rate_psi = (c * wx + s * wy) / st
+        J[3, j] = wz - ct * rate_psi
+        J[4, j] = -s * wx + c * wy
+        J[5, j] = rate_psi
 
 
 @njit(cache=True)
@@ -464,12 +526,35 @@ def local_minimum(G, g_norm, xi):
 
 
 @njit(cache=True)
-def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobian,
-                  step_rule, limit_rule, max_iter, refresh, params, hist_G, hist_step):
-    """One run of the Section IV-D algorithm (Step 2 Case 1) from q0.
+def fresh_jacobian(chain, q, Rt, pt, w, kind, r, J, jacobian, params):
+    """Residual, G and errors at q, with the true Jacobian of the chosen kind (Step 1)."""
+    G, angle, perr = evaluate(chain, q, Rt, pt, w, kind, r, J, jacobian != NUMERIC)
+    if jacobian == NUMERIC:
+        numeric_jacobian(chain, q, Rt, pt, w, kind, params[P_H], J)
+    return G, angle, perr
 
-    Returns (q, outcome, iterations, G, angle, perr). ``hist_G``/``hist_step`` record each
-    iteration when they have room.
+
+@njit(cache=True)
+def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobian,
+                  step_rule, limit_rule, max_iter, refresh, params, hist_G, hist_step,
+                  case2, zw, q_ref, mid, vmax, amax, polish, deadline):
+    """One run of the Section IV-D algorithm from q0: Step 1 (the Jacobian), Step 2 Case 1
+    (generalized inverse, eqs. 15-17) or, with ``case2``, Case 2 (the partitioned
+    Jacobian and the minimisation of Z = zw . (M1, M2, M3, -manipulability) over the
+    feasible domain, eqs. 18-26), then the step rule (Steps 3-6) and the test of Step 7.
+
+    ``case2`` is NO_CASE2 (Case 1 only), CASE2 (Case 2 steps) or CASE1_THEN_POLISH (Case 1
+    steps to the first convergence, Case 2 after it: the retry of a failed Case 2 attempt).
+
+    Case 2 beyond the paper: when an iterate has converged, up to ``polish`` self-motion
+    steps follow. Each takes the Case 2 correction at the converged point whole (with
+    r ~ 0 it moves along the self-motion manifold to the step's optimum of Z), and the
+    iteration converges again; the converged point of lowest Z is returned. With an
+    empty feasible domain (eqs. 23-26) the step is Case 1's.
+
+    The attempt stops at the wall-clock ``deadline`` (seconds of ``time.perf_counter``).
+    Returns (q, outcome, iterations, G, angle, perr, Z); Z is NaN without ``case2``.
+    ``hist_G``/``hist_step`` record each iteration when they have room.
     """
     n = q0.shape[0]
     q = q0.copy()
@@ -478,42 +563,90 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
     rn = np.empty(6)
     J = np.empty((6, n))
     Jn = np.empty((6, n))
+    Jz = np.empty((6, n))
     steps = np.zeros((max(n - 1, 1), n))
     n_steps = 0
-    want_analytic = jacobian != NUMERIC
     # with the analytic Jacobian, every trial point gets its Jacobian along with its FK
     trial_jacobian = jacobian == ANALYTIC
-    G, angle, perr = evaluate(chain, q, Rt, pt, w, kind, r, J, want_analytic)
-    if jacobian == NUMERIC:
-        numeric_jacobian(chain, q, Rt, pt, w, kind, params[P_H], J)
+    G, angle, perr = fresh_jacobian(chain, q, Rt, pt, w, kind, r, J, jacobian, params)
     delta = -1.0
     nu = params[P_NU0]
     xi = params[P_XI]
     G_window = G
     fresh = True
-    for k in range(max_iter):
+    box = params[P_DMAX]
+    # the best converged point of a Case 2 attempt (self-motion polishing)
+    have_best = False
+    q_best = q0.copy()
+    G_best, angle_best, perr_best, Z_best = 0.0, 0.0, 0.0, np.inf
+    rounds = 0
+    outcome = MAX_ITERATIONS
+    k = 0
+    while k < max_iter:
         if k < hist_G.shape[0]:
             hist_G[k] = G
         if converged(G, angle, perr, r, params):
-            return q, CONVERGED, k, G, angle, perr
+            if case2 == NO_CASE2:
+                return q, CONVERGED, k, G, angle, perr, np.nan
+            Z = objective_value(zw, q, q_ref, mid, vmax, amax, chain, Jz)
+            if have_best and Z >= Z_best - 1e-12 * (1.0 + abs(Z_best)):
+                break
+            have_best = True
+            q_best[:] = q
+            G_best, angle_best, perr_best, Z_best = G, angle, perr, Z
+            if rounds >= polish:
+                break
+            rounds += 1
+            # a self-motion step: the Case 2 correction at the converged point, whole
+            ok, d = partitioned_correction(J, r, rows, q, q_ref, lower, upper, limited, box,
+                                           zw, mid, vmax, amax, chain)
+            if not ok:
+                break
+            d = d * limit_fraction(q, d, lower, upper, limited)
+            if np.sqrt(np.sum(d * d)) <= 1e-9:
+                break
+            apply_step(q, d, lower, upper, limited, CLAMP, qn)
+            q[:] = qn
+            G, angle, perr = fresh_jacobian(chain, q, Rt, pt, w, kind, r, J, jacobian,
+                                            params)
+            fresh = True
+            n_steps = 0
+            delta = -1.0
+            G_window = G
+            k += 1
+            continue
+        if monotonic() > deadline:
+            outcome = DEADLINE
+            break
         if stalled(k, G, G_window):
-            return q, LOCAL_MINIMUM, k, G, angle, perr
+            outcome = LOCAL_MINIMUM
+            break
         if k % STALL_WINDOW == 0:
             G_window = G
         g = jt_r(J, r)
         g_norm = 2.0 * np.sqrt(np.sum(g * g))  # |g| of eq. 33
         if local_minimum(G, g_norm, xi):
-            return q, LOCAL_MINIMUM, k, G, angle, perr
+            outcome = LOCAL_MINIMUM
+            break
         if step_rule == LEVENBERG_MARQUARDT:
             ok, Gn, angn, pn, nu = lm_step(chain, q, r, J, G, nu, Rt, pt, w, kind, lower,
                                            upper, limited, limit_rule, params, qn, rn, Jn,
                                            trial_jacobian)
             step_type = STEP_LM
         else:
-            d_nr, Ja = bounded_correction(J, r, rows, q, lower, upper, limited)
+            if step_rule == TRUST_REGION and delta < 0.0:
+                delta = initial_radius(J, g, params)
+            ok = False
+            Ja = J
+            if case2 == CASE2 or (case2 == CASE1_THEN_POLISH and have_best):
+                # the self-motion within the trust radius (redundancy.partitioned_correction)
+                radius = delta if step_rule == TRUST_REGION else box
+                ok, d_nr = partitioned_correction(J, r, rows, q, q_ref, lower, upper,
+                                                  limited, radius, zw, mid, vmax, amax,
+                                                  chain)
+            if not ok:
+                d_nr, Ja = bounded_correction(J, r, rows, q, lower, upper, limited)
             if step_rule == TRUST_REGION:
-                if delta < 0.0:
-                    delta = initial_radius(J, g, params)
                 ok, Gn, angn, pn, delta, step_type = trust_region_step(
                     chain, q, d_nr, r, Ja, G, delta, Rt, pt, w, kind, lower, upper, limited,
                     limit_rule, params, qn, rn, Jn, trial_jacobian)
@@ -529,8 +662,11 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
                 G, angle, perr = evaluate(chain, q, Rt, pt, w, kind, r, J, True)
                 fresh = True
                 n_steps = 0
+                k += 1
                 continue
-            return q, LOCAL_MINIMUM, k + 1, G, angle, perr
+            k += 1
+            outcome = LOCAL_MINIMUM
+            break
         # accept q^(k+1) (eq. 9) and update the Jacobian for the next iteration (Step 1)
         if jacobian == BROYDEN and (refresh <= 0 or (k + 1) % refresh != 0):
             s = qn - q
@@ -543,12 +679,17 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
             G, angle, perr = Gn, angn, pn
             J[:, :] = Jn
         else:
-            G, angle, perr = evaluate(chain, qn, Rt, pt, w, kind, rn, J, want_analytic)
-            if jacobian == NUMERIC:
-                numeric_jacobian(chain, qn, Rt, pt, w, kind, params[P_H], J)
+            G, angle, perr = fresh_jacobian(chain, qn, Rt, pt, w, kind, rn, J, jacobian,
+                                            params)
+            fresh = True
             n_steps = 0
         q[:] = qn
         r[:] = rn
-    if converged(G, angle, perr, r, params):
-        return q, CONVERGED, max_iter, G, angle, perr
-    return q, MAX_ITERATIONS, max_iter, G, angle, perr
+        k += 1
+    if have_best:
+        return q_best, CONVERGED, k, G_best, angle_best, perr_best, Z_best
+    if outcome == MAX_ITERATIONS and converged(G, angle, perr, r, params):
+        Z = np.nan if case2 == NO_CASE2 else \
+            objective_value(zw, q, q_ref, mid, vmax, amax, chain, Jz)
+        return q, CONVERGED, k, G, angle, perr, Z
+    return q, outcome, k, G, angle, perr, np.nan
