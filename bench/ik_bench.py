@@ -39,7 +39,7 @@ try:
     import ros2_residual_ik  # noqa: F401
 except ImportError:  # run from a checkout without the package installed
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from ros2_residual_ik import load_robot, solve  # noqa: E402
+from ros2_residual_ik import Solver, load_robot  # noqa: E402
 from ros2_residual_ik.config import find_robot_config  # noqa: E402
 from ros2_residual_ik.oracle import check_solution, pose_errors  # noqa: E402
 from ros2_residual_ik.transforms import matrix_to_quaternion  # noqa: E402
@@ -75,19 +75,18 @@ class OursAdapter:
     name = OURS
 
     def __init__(self, robot, budget, tolerance=POSITION_TOLERANCE, options=None):
-        self._solve = solve
         self.robot = robot
         self.budget = budget
         self.tolerance = tolerance
         self.options = dict(options or {})
-        self.description = "ros2_residual_ik.solve"
+        self._solver = Solver(robot, tolerance=tolerance, timeout=budget, **self.options)
+        self.description = "ros2_residual_ik.Solver"
 
     def prepare(self, target):
         return target
 
     def solve(self, target, seed):
-        r = self._solve(self.robot, target, seed=seed, tolerance=self.tolerance,
-                        timeout=self.budget, **self.options)
+        r = self._solver.solve(target, seed=seed)
         status = getattr(r.status, "value", r.status)  # a str enum -> "timeout"
         return r.q, bool(r.success), r.iterations, r.restarts, str(status)
 

@@ -15,7 +15,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 from ros2_residual_ik import load_robot, steps  # noqa: E402
-from ros2_residual_ik.solver import _prepare  # noqa: E402
+from ros2_residual_ik.solver import Solver  # noqa: E402
 
 
 def numpy_iteration(robot, q, T_target):
@@ -66,7 +66,8 @@ def main(names):
         rng = np.random.default_rng(0)
         q = robot.random_q(rng)
         T = robot.fk(robot.random_q(rng))
-        s, p = _prepare(robot, {})
+        solver = Solver(robot)
+        p = solver._problem
         Rt, pt = np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])
         hG, hS = np.empty(0), np.empty(0, dtype=np.int64)
         # max_iterations=1: one full iteration of the compiled solver per call

@@ -4,7 +4,7 @@
     .venv/bin/python bench/node_bench.py                       # 3 robots, 1000 calls, 30 s
     .venv/bin/python bench/node_bench.py --calls 200 --stream-seconds 5   # quick
 
-For each robot the node runs as a subprocess (`python -m ros2_residual_ik.node
+For each robot the node runs as a subprocess (`python -m ros2_residual_ik.ros.node
 --params-file config/<robot>.yaml`) in a DDS domain of its own, and this process is its
 client:
 
@@ -45,7 +45,7 @@ from std_msgs.msg import String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from ros2_residual_ik import load_robot  # noqa: E402
-from ros2_residual_ik.client import pose_stamped_from_matrix  # noqa: E402
+from ros2_residual_ik.ros.conversions import pose_stamped_from_matrix  # noqa: E402
 from ros2_residual_ik_interfaces.srv import SolveIK  # noqa: E402
 
 SEVEN_DOF = ["seed_7dof", "panda", "iiwa14"]
@@ -233,7 +233,7 @@ def run_robot(name, args, domain):
     robot.fk(robot.mid)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     log = open(os.path.join(args.out, f"node-{robot.name}.log"), "w")
-    proc = subprocess.Popen([sys.executable, "-m", "ros2_residual_ik.node", "--ros-args",
+    proc = subprocess.Popen([sys.executable, "-m", "ros2_residual_ik.ros.node", "--ros-args",
                              "--params-file", config, "--log-level", "residual_ik:=warn"],
                             cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
     client = Client(domain, robot)

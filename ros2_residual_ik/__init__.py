@@ -1,13 +1,12 @@
 """ros2_residual_ik: the generalized inverse kinematics of Goldenberg, Benhabib & Fenton
-(1985). The solver core in this package imports nothing from ROS; only ``node`` and
-``client`` do."""
+(1985). The solver core in this package imports nothing from ROS; only the ``ros``
+subpackage does."""
 from .config import load_robot
 from .errors import (ConfigError, EmptyChainError, IKError, InvalidOptionError,
                      InvalidSeedError, InvalidTargetError)
 from .robot import Joint, Robot
+from .solver import IKResult, Settings, Solver, Status, solve, warmup
 
-__all__ = ["load_robot", "Robot", "Joint", "IKError", "ConfigError", "EmptyChainError",
+__all__ = ["load_robot", "Robot", "Joint", "Solver", "solve", "warmup", "IKResult",
+           "Settings", "Status", "IKError", "ConfigError", "EmptyChainError",
            "InvalidTargetError", "InvalidSeedError", "InvalidOptionError"]
-from .solver import IKResult, Settings, Status, solve, warmup  # noqa: E402
-
-__all__ += ["solve", "warmup", "IKResult", "Settings", "Status"]

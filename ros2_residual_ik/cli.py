@@ -2,25 +2,21 @@
 client for the running node (``call``, ``send-target``)."""
 import argparse
 import json
-import os
 import sys
 
 import numpy as np
 
-from .config import find_robot_config
+from . import paper
+from .config import find_robot_config, load_robot
+from .errors import IKError
+from .parsing import parse_numbers, parse_pose
+from .ros import client
+from .solver import MODES, Solver
+from .transforms import pose_to_matrix
 
 EXIT_OK = 0
 EXIT_NO_SOLUTION = 1
 EXIT_BAD_INPUT = 2
-
-
-def parse_target(text, position_only=False):
-    """'x y z qx qy qz qw' (or 'x y z' when position-only) -> 4x4; a non-unit quaternion is
-    normalised, a zero one refused (the client's parser, which needs no ROS)."""
-    from .client import parse_target as parse_pose
-    from .transforms import pose_to_matrix
-    position, quaternion = parse_pose(text, position_only)
-    return pose_to_matrix(position, quaternion)
 
 
 def _options(pairs):
@@ -47,10 +43,8 @@ def _result_dict(robot, result):
 
 
 def cmd_solve(args):
-    from . import load_robot, solve
-    from .client import parse_numbers
     robot = load_robot(args.robot)
-    target = parse_target(args.target, args.position_only)
+    target = pose_to_matrix(*parse_pose(args.target, args.position_only))
     seed = parse_numbers(args.seed, "--seed") if args.seed else None
     options = _options(args.option)
     for name in ("mode", "timeout", "tolerance"):
@@ -58,9 +52,9 @@ def cmd_solve(args):
             options[name] = getattr(args, name)
     if args.position_only:
         options["position_only"] = True
-    from .solver import warmup
-    warmup(robot, **options)   # load the compiled kernels before the timed solve
-    result = solve(robot, target, seed=seed, **options)
+    solver = Solver(robot, **options)
+    solver.warmup()   # load the compiled kernels before the timed solve
+    result = solver.solve(target, seed=seed)
     d = _result_dict(robot, result)
     if args.json:
         print(json.dumps(d))
@@ -76,7 +70,6 @@ def cmd_solve(args):
 
 
 def cmd_paper_example(args):
-    from . import load_robot, paper
     robot = load_robot(find_robot_config(args.robot or "seed_7dof"))
     out = paper.run(robot)
     res = out["result"]
@@ -119,7 +112,7 @@ def build_parser():
     p.add_argument("--seed", metavar='"q1 ... qn"', help="initial joint values")
     p.add_argument("--timeout", type=float, help="wall-clock budget [s]")
     p.add_argument("--tolerance", type=float, help="position [m] / orientation [rad] bound")
-    p.add_argument("--mode", choices=("speed", "distance", "objective"))
+    p.add_argument("--mode", choices=MODES)
     p.add_argument("--position-only", action="store_true")
     p.add_argument("--option", action="append", metavar="KEY=VALUE",
                    help="any solver setting, e.g. residual=rotvec (repeatable)")
@@ -131,18 +124,15 @@ def build_parser():
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_paper_example)
 
-    from . import client
     client.add_client_commands(sub)
     return parser
 
 
 def main(argv=None):
-    from .client import ClientError
-    from .errors import IKError
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (IKError, ClientError, ValueError) as exc:
+    except (IKError, client.ClientError, ValueError) as exc:
         print(f"residual-ik {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

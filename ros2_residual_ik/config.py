@@ -110,8 +110,6 @@ def robot_from_parameters(params, base_dir="."):
         if key not in SETTING_NAMES:
             raise ConfigError(f"unknown solver setting; known: {', '.join(sorted(SETTING_NAMES))}",
                               f"solver.{key}")
-    trajectory = {k[len("trajectory."):]: v for k, v in params.items()
-                  if k.startswith("trajectory.")}
     base_frame = str(params.get("base_frame", "base_link"))
     tip_frame = str(params.get("tip_frame", "tool0"))
     name = str(params.get("robot_name", "robot"))
@@ -172,7 +170,7 @@ def robot_from_parameters(params, base_dir="."):
         joints[0].origin = _transform(params, "base") @ joints[0].origin
     tip = tip @ _transform(params, "tool")
     return Robot(joints, tip, name=name, base_frame=base_frame, tip_frame=tip_frame,
-                 solver_settings=solver, trajectory_settings=trajectory)
+                 solver_settings=solver)
 
 
 def load_robot(path, base_link=None, tip_link=None, **overrides):

@@ -2,6 +2,9 @@
 theta(0) (eq. 42) to the target T7(1) with the objective of eq. 45."""
 import numpy as np
 
+from .objectives import make_objective
+from .solver import solve
+
 # eq. 42 and eq. 49
 THETA_0 = np.array([0.2172, 0.3914, 0.1651, 0.4032, 1.0723, -0.4137, 0.0601])
 THETA_1 = np.array([0.3533, 0.2841, 0.9001, 0.0966, -0.8976, -0.2368, 0.9067])
@@ -17,15 +20,13 @@ PAPER_SETTINGS = dict(epsilon=1e-10, dstep=1e-5, dmax=20.0, residual="xyz",
                       inverse="partitioned", restarts=False, history=True, timeout=10.0)
 
 
-def run(robot):
+def run(robot) -> dict:
     """Solve the example. The printed T7(1) has two position typos (see seed-notes), so the
     target is FK(theta(1)). Returns a dict of what the paper reports, beside ours."""
-    from .solver import solve
     target = robot.fk(THETA_1)
     result = solve(robot, target, seed=THETA_0, **PAPER_SETTINGS)
     plain = solve(robot, target, seed=THETA_0, **dict(PAPER_SETTINGS, inverse="generalized",
                                                         objective=None))
-    from .objectives import make_objective
     Z = make_objective("paper", robot)
     return {
         "fk_theta0_max_error_vs_printed_T7_0": float(np.max(np.abs(robot.fk(THETA_0)

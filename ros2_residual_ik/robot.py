@@ -9,6 +9,11 @@ from .errors import ConfigError, EmptyChainError, InvalidSeedError
 JOINT_TYPES = ("revolute", "continuous", "prismatic")
 
 
+def wrap_angle(x):
+    """Angles wrapped to (-pi, pi]: the shortest turn of a rotation by ``x``."""
+    return np.pi - np.mod(np.pi - x, 2 * np.pi)
+
+
 def rot_x(t):
     c, s = np.cos(t), np.sin(t)
     return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
@@ -82,8 +87,7 @@ class Robot:
     """
 
     def __init__(self, joints, tip=None, name="robot", base_frame="base_link",
-                 tip_frame="tool0", solver_settings=None, trajectory_settings=None,
-                 source=None):
+                 tip_frame="tool0", solver_settings=None, source=None):
         if len(joints) == 0:
             raise EmptyChainError("the kinematic chain has no movable joint", "joint_names")
         names = [j.name for j in joints]
@@ -93,8 +97,8 @@ class Robot:
         self.base_frame = base_frame
         self.tip_frame = tip_frame
         self.source = source
-        self._solver_settings = dict(solver_settings or {})
-        self.trajectory_settings = dict(trajectory_settings or {})
+        # Defaults for the solver from the parameter file's ``solver:`` map.
+        self.solver_settings = dict(solver_settings or {})
         self.joints = list(joints)
         n = len(joints)
         self.origins = np.empty((n, 4, 4))
@@ -139,17 +143,6 @@ class Robot:
         self.mid = np.where(self.limited, 0.5 * (np.where(self.limited, self.lower, 0)
                                                  + np.where(self.limited, self.upper, 0)), 0.0)
         self._J = np.empty((6, n))
-
-    @property
-    def solver_settings(self):
-        """Defaults for ``solve`` from the parameter file's ``solver:`` map. Assign a new
-        dict to change them (this also drops the solver's cached settings)."""
-        return self._solver_settings
-
-    @solver_settings.setter
-    def solver_settings(self, value):
-        self._solver_settings = dict(value)
-        self.__dict__.pop("_solver_cache", None)
 
     # -- description ---------------------------------------------------------------------
     @property
@@ -213,8 +206,20 @@ class Robot:
         q = np.array(q, dtype=float)
         c = ~self.limited
         if np.any(c):
-            q[c] = np.pi - np.mod(np.pi - q[c], 2 * np.pi)
+            q[c] = wrap_angle(q[c])
         return q
+
+    def joint_distance(self, q_from, q_to):
+        """q_to - q_from per joint, continuous joints by the shortest turn."""
+        d = np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float)
+        c = ~self.limited
+        if np.any(c):
+            d[c] = wrap_angle(d[c])
+        return d
+
+    def unwrap(self, q_from, q_to):
+        """q_to with each continuous joint moved to the turn nearest q_from (for motion)."""
+        return np.asarray(q_from, dtype=float) + self.joint_distance(q_from, q_to)
 
     def random_q(self, rng):
         """Joint values uniform within the limits ((-pi, pi] for continuous joints)."""

@@ -11,7 +11,9 @@ from numba import njit
 from . import kinematics, steps
 from .errors import InvalidOptionError, InvalidSeedError, InvalidTargetError
 from .objectives import make_objective
-from .residuals import RESIDUALS
+from .redundancy import solve_attempt_partitioned
+from .residuals import RESIDUALS, ROTVEC, residual
+from .robot import Robot
 
 MODES = ("speed", "distance", "objective")
 INVERSES = ("auto", "generalized", "partitioned")
@@ -83,7 +85,7 @@ class Settings:
 SETTING_NAMES = {f.name for f in fields(Settings)}
 
 
-def make_settings(robot, overrides):
+def make_settings(robot: Robot, overrides: dict) -> "Settings":
     """Settings from the robot file's ``solver:`` map, then ``overrides``; validated."""
     values = {k: v for k, v in robot.solver_settings.items() if k in SETTING_NAMES}
     unknown = set(overrides) - SETTING_NAMES
@@ -278,7 +280,6 @@ class _Problem:
 
 def _within_axis_tolerances(robot, q, T, tolerances):
     """Per-axis check: |position residual| and |rotation vector| in the end-effector frame."""
-    from .residuals import ROTVEC, residual
     Ta = robot.fk(q)
     r = np.empty(6)
     residual(np.ascontiguousarray(Ta[:3, :3]), np.ascontiguousarray(Ta[:3, 3]),
@@ -290,136 +291,164 @@ _HIST_EMPTY = np.empty(0)
 _HIST_EMPTY_I = np.empty(0, dtype=np.int64)
 
 
-def solve(robot, target, seed=None, tolerance=None, timeout=None, **options):
-    """Inverse kinematics of ``robot`` for the 4x4 ``target`` pose in the base frame.
+class Solver:
+    """The solver for one robot with one set of options: ``Solver(robot, **options)``
+    validates the options (the fields of ``Settings``, over the robot file's ``solver:``
+    map) and prepares the compiled kernels' arrays once; ``solve`` then costs only the
+    iterations. Raises InvalidOptionError on a bad option."""
+
+    def __init__(self, robot: Robot, **options: Any) -> None:
+        self.robot = robot
+        self.options = dict(options)
+        self.settings = make_settings(robot, self.options)
+        self._problem = _Problem(robot, self.settings)
+        self._derived: dict = {}   # per-call overrides -> Solver, bounded
+
+    def with_options(self, **overrides: Any) -> "Solver":
+        """A Solver with ``overrides`` applied to these options (validated, kept for reuse)."""
+        overrides = {k: v for k, v in overrides.items() if v is not None}
+        if not overrides:
+            return self
+        try:
+            key = tuple(sorted(overrides.items()))
+            hash(key)
+        except TypeError:
+            return Solver(self.robot, **{**self.options, **overrides})
+        solver = self._derived.get(key)
+        if solver is None:
+            solver = Solver(self.robot, **{**self.options, **overrides})
+            if len(self._derived) >= 32:
+                self._derived.clear()
+            self._derived[key] = solver
+        return solver
+
+    def warmup(self) -> None:
+        """Compile (or load from numba's cache) the kernels, so that the first timed solve
+        does not pay for it."""
+        self.solve(self.robot.fk(self.robot.mid), seed=self.robot.mid)
+
+    def solve(self, target, seed=None, **overrides: Any) -> IKResult:
+        """Inverse kinematics for the 4x4 ``target`` pose in the base frame, from ``seed``
+        (default: the middle of the limits). ``overrides`` change options for this call.
+        Raises InvalidTargetError, InvalidSeedError or InvalidOptionError on bad input."""
+        t0 = time.perf_counter()
+        if overrides:
+            return self.with_options(**overrides)._solve(target, seed, t0)
+        return self._solve(target, seed, t0)
+
+    def _solve(self, target, seed, t0):
+        robot, s, problem = self.robot, self.settings, self._problem
+        T = check_target(target)
+        q_seed = check_seed(robot, seed, s.seed_limit_tolerance)
+        Rt = np.ascontiguousarray(T[:3, :3])
+        pt = np.ascontiguousarray(T[:3, 3])
+        deadline = t0 + s.timeout
+        rng = None
+        hist_n = s.max_iterations + 1 if s.history else 0
+        best = None        # (score, record) of the best converged solution
+        fallback = None    # lowest-G attempt, returned when nothing converges
+        iterations = 0
+        restarts = 0
+        q_start = q_seed
+        last_outcome = None
+        max_iter = s.max_iterations
+        per_iteration = 0.0      # measured cost of one iteration [s], to respect the deadline
+        while True:
+            t_attempt = time.perf_counter()
+            hG = np.full(hist_n, np.nan) if hist_n else _HIST_EMPTY
+            hS = np.full(hist_n, -1, dtype=np.int64) if hist_n else _HIST_EMPTY_I
+            if problem.partitioned:
+                q, outcome, it, G, angle, perr = solve_attempt_partitioned(
+                    robot, problem, s, Rt, pt, q_start, q_seed, hG, hS, max_iter)
+            else:
+                q, outcome, it, G, angle, perr = steps.solve_attempt(
+                    problem.chain, Rt, pt, problem.w, problem.rows, problem.kind, q_start,
+                    robot.lower, robot.upper, robot.limited, problem.jacobian,
+                    problem.step_rule, problem.limit_rule, max_iter, s.jacobian_refresh,
+                    problem.params, hG, hS)
+            iterations += it
+            now = time.perf_counter()
+            if it > 0:
+                cost = (now - t_attempt) / it
+                per_iteration = cost if per_iteration == 0.0 else 0.5 * (per_iteration + cost)
+            last_outcome = outcome
+            if outcome == steps.CONVERGED and problem.tolerances is not None:
+                if not _within_axis_tolerances(robot, q, T, problem.tolerances):
+                    outcome = last_outcome = steps.LOCAL_MINIMUM
+            record = (q, outcome, G, angle, perr, (hG, hS, it) if hist_n else None)
+            if outcome == steps.CONVERGED:
+                if robot.has_continuous:
+                    q = robot.wrap(q)
+                    record = (q,) + record[1:]
+                if s.mode == "speed":
+                    best = (0.0, record)
+                    break
+                if s.mode == "distance":
+                    d = robot.joint_distance(q_seed, q)
+                    score = float(d @ d)
+                else:
+                    score = problem.objective(q, q_seed)
+                if best is None or score < best[0]:
+                    best = (score, record)
+            elif fallback is None or G < fallback[2]:
+                fallback = record
+            if not s.restarts or (0 <= s.max_restarts <= restarts):
+                break
+            # the next attempt gets only the iterations that fit in the time left
+            left = deadline - time.perf_counter()
+            max_iter = s.max_iterations if per_iteration == 0.0 else \
+                min(s.max_iterations, int(left / per_iteration))
+            if left <= 0.0 or max_iter < 1:
+                break
+            if rng is None:
+                rng = np.random.default_rng(s.random_seed)
+            q_start = robot.random_q(rng)
+            restarts += 1
+        elapsed = time.perf_counter() - t0
+        if best is not None:
+            q, outcome, G, angle, perr, hist = best[1]
+            status = Status.CONVERGED
+            message = f"converged in {iterations} iterations, {restarts} restarts"
+        else:
+            q, outcome, G, angle, perr, hist = fallback
+            q = robot.wrap(q)
+            if s.restarts and (s.max_restarts < 0 or restarts < s.max_restarts):
+                status = Status.TIMEOUT
+                message = (f"no solution within the {s.timeout * 1e3:g} ms timeout "
+                           f"({restarts} restarts); best G = {G:.3g}")
+            else:
+                status = _OUTCOME[last_outcome]
+                message = f"{status.value} after {iterations} iterations; G = {G:.3g}"
+        history = None
+        if hist is not None:
+            hG, hS, it = hist
+            history = [{"G": float(hG[k]),
+                        "step": steps.STEP_NAMES[hS[k]] if hS[k] >= 0 else None}
+                       for k in range(min(it + 1, len(hG))) if not np.isnan(hG[k])]
+        objective = (problem.objective(q, q_seed) if problem.objective is not None else None)
+        return IKResult(q=q, success=status is Status.CONVERGED, status=status,
+                        iterations=iterations, restarts=restarts, position_error=float(perr),
+                        orientation_error=float(angle), elapsed=elapsed, objective=objective,
+                        message=message, history=history)
+
+
+def solve(robot: Robot, target, seed=None, tolerance: Optional[float] = None,
+          timeout: Optional[float] = None, **options: Any) -> IKResult:
+    """Inverse kinematics of ``robot`` for the 4x4 ``target`` pose in the base frame, in
+    one call: ``Solver(robot, tolerance=..., timeout=..., **options).solve(target, seed)``.
 
     ``seed`` defaults to the middle of the limits. ``tolerance`` bounds the position [m]
     and orientation [rad] errors; ``timeout`` is the wall-clock budget [s]. Other options
-    are the fields of ``Settings``. Raises InvalidTargetError, InvalidSeedError or
-    InvalidOptionError on bad input; otherwise returns an IKResult.
+    are the fields of ``Settings``. For many solves with the same options, hold a
+    ``Solver``: it validates and prepares once.
     """
-    t0 = time.perf_counter()
     if tolerance is not None:
         options["tolerance"] = tolerance
     if timeout is not None:
         options["timeout"] = timeout
-    s, problem = _prepare(robot, options)
-    T = check_target(target)
-    q_seed = check_seed(robot, seed, s.seed_limit_tolerance)
-    Rt = np.ascontiguousarray(T[:3, :3])
-    pt = np.ascontiguousarray(T[:3, 3])
-    deadline = t0 + s.timeout
-    rng = None
-    hist_n = s.max_iterations + 1 if s.history else 0
-    best = None        # (score, q, outcome, G, angle, perr, history) of the best solution
-    fallback = None    # lowest-G attempt, returned when nothing converges
-    iterations = 0
-    restarts = 0
-    q_start = q_seed
-    last_outcome = None
-    max_iter = s.max_iterations
-    per_iteration = 0.0      # measured cost of one iteration [s], to respect the deadline
-    while True:
-        t_attempt = time.perf_counter()
-        hG = np.full(hist_n, np.nan) if hist_n else _HIST_EMPTY
-        hS = np.full(hist_n, -1, dtype=np.int64) if hist_n else _HIST_EMPTY_I
-        if problem.partitioned:
-            from .redundancy import solve_attempt_partitioned
-            q, outcome, it, G, angle, perr = solve_attempt_partitioned(
-                robot, problem, s, Rt, pt, q_start, q_seed, hG, hS, max_iter)
-        else:
-            q, outcome, it, G, angle, perr = steps.solve_attempt(
-                problem.chain, Rt, pt, problem.w, problem.rows, problem.kind, q_start,
-                robot.lower, robot.upper, robot.limited, problem.jacobian,
-                problem.step_rule, problem.limit_rule, max_iter, s.jacobian_refresh,
-                problem.params, hG, hS)
-        iterations += it
-        now = time.perf_counter()
-        if it > 0:
-            cost = (now - t_attempt) / it
-            per_iteration = cost if per_iteration == 0.0 else 0.5 * (per_iteration + cost)
-        last_outcome = outcome
-        if outcome == steps.CONVERGED and problem.tolerances is not None:
-            if not _within_axis_tolerances(robot, q, T, problem.tolerances):
-                outcome = last_outcome = steps.LOCAL_MINIMUM
-        record = (q, outcome, G, angle, perr, (hG, hS, it) if hist_n else None)
-        if outcome == steps.CONVERGED:
-            if robot.has_continuous:
-                q = robot.wrap(q)
-                record = (q,) + record[1:]
-            if s.mode == "speed":
-                best = (0.0, record)
-                break
-            if s.mode == "distance":
-                d = q - q_seed
-                d[~robot.limited] = np.pi - np.mod(np.pi - d[~robot.limited], 2 * np.pi)
-                score = float(d @ d)
-            else:
-                score = problem.objective(q, q_seed)
-            if best is None or score < best[0]:
-                best = (score, record)
-        elif fallback is None or G < fallback[2]:
-            fallback = record
-        if not s.restarts or (0 <= s.max_restarts <= restarts):
-            break
-        # the next attempt gets only the iterations that fit in the time left
-        left = deadline - time.perf_counter()
-        max_iter = s.max_iterations if per_iteration == 0.0 else \
-            min(s.max_iterations, int(left / per_iteration))
-        if left <= 0.0 or max_iter < 1:
-            break
-        if rng is None:
-            rng = np.random.default_rng(s.random_seed)
-        q_start = robot.random_q(rng)
-        restarts += 1
-    elapsed = time.perf_counter() - t0
-    if best is not None:
-        q, outcome, G, angle, perr, hist = best[1]
-        status = Status.CONVERGED
-        message = f"converged in {iterations} iterations, {restarts} restarts"
-    else:
-        q, outcome, G, angle, perr, hist = fallback
-        q = robot.wrap(q)
-        if s.restarts and (s.max_restarts < 0 or restarts < s.max_restarts):
-            status = Status.TIMEOUT
-            message = (f"no solution within the {s.timeout * 1e3:g} ms timeout "
-                       f"({restarts} restarts); best G = {G:.3g}")
-        else:
-            status = _OUTCOME[last_outcome]
-            message = f"{status.value} after {iterations} iterations; G = {G:.3g}"
-    history = None
-    if hist is not None:
-        hG, hS, it = hist
-        history = [{"G": float(hG[k]), "step": steps.STEP_NAMES[hS[k]] if hS[k] >= 0 else None}
-                   for k in range(min(it + 1, len(hG))) if not np.isnan(hG[k])]
-    objective = (problem.objective(q, q_seed) if problem.objective is not None else None)
-    return IKResult(q=q, success=status is Status.CONVERGED, status=status,
-                    iterations=iterations, restarts=restarts, position_error=float(perr),
-                    orientation_error=float(angle), elapsed=elapsed, objective=objective,
-                    message=message, history=history)
+    return Solver(robot, **options).solve(target, seed)
 
 
-def warmup(robot, **options):
-    """Compile (or load from numba's cache) the kernels for ``robot`` with ``options``, so
-    that the first timed solve does not pay for it."""
-    T = robot.fk(robot.mid)
-    solve(robot, T, seed=robot.mid, **options)
-
-
-def _prepare(robot, options):
-    """Settings and kernel arrays, cached on the robot for repeated identical options."""
-    cache = robot.__dict__.setdefault("_solver_cache", {})
-    try:
-        key = tuple(sorted(options.items()))
-        hash(key)
-    except TypeError:
-        key = None
-    if key is not None and key in cache:
-        return cache[key]
-    s = make_settings(robot, options)
-    prepared = (s, _Problem(robot, s))
-    if key is not None:
-        if len(cache) > 64:
-            cache.clear()
-        cache[key] = prepared
-    return prepared
+def warmup(robot: Robot, **options: Any) -> None:
+    """Compile (or load from numba's cache) the kernels for ``robot`` with ``options``."""
+    Solver(robot, **options).warmup()

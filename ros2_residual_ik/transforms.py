@@ -1,5 +1,26 @@
 """Pose conversions shared by the CLI, the client, the node and the benchmark."""
+import math
+
 import numpy as np
+
+from .errors import InvalidTargetError
+
+
+def normalize_quaternion(q) -> tuple[np.ndarray, float]:
+    """(unit quaternion, norm) of ``q`` (x, y, z, w). The components are scaled by the
+    largest one first, so that no norm overflows or underflows; a quaternion that is not
+    finite or has zero length raises InvalidTargetError."""
+    q = np.asarray(q, dtype=float).reshape(-1)
+    if q.shape != (4,):
+        raise InvalidTargetError(f"a quaternion (x y z w) has 4 numbers, got {q.size}")
+    if not np.all(np.isfinite(q)):
+        raise InvalidTargetError(f"target orientation contains NaN or inf: {q.tolist()}")
+    scale = float(np.max(np.abs(q)))
+    if scale == 0.0:
+        raise InvalidTargetError("target orientation is a zero quaternion (zero length)")
+    unit = q / scale
+    n = float(np.linalg.norm(unit))
+    return unit / n, scale * n if math.isfinite(scale * n) else math.inf
 
 
 def quaternion_to_matrix(q):
@@ -13,8 +34,17 @@ def quaternion_to_matrix(q):
 
 
 def matrix_to_quaternion(R):
-    """Unit quaternion (x, y, z, w), w >= 0, of a 3x3 rotation (Shepperd's method)."""
+    """Unit quaternion (x, y, z, w), w >= 0, of a 3x3 rotation or the rotation of a 4x4
+    transform (Shepperd's method). ValueError for another shape, NaN/inf or a singular
+    matrix."""
     R = np.asarray(R, dtype=float)
+    if R.shape not in ((3, 3), (4, 4)):
+        raise ValueError(f"expected a 3x3 rotation or 4x4 transform, got shape {R.shape}")
+    R = R[:3, :3]
+    if not np.all(np.isfinite(R)):
+        raise ValueError("the rotation matrix is not finite")
+    if abs(np.linalg.det(R)) < 1e-6:
+        raise ValueError("the matrix is not a rotation")
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     i = int(np.argmax([tr, R[0, 0], R[1, 1], R[2, 2]]))
     if i == 0:

@@ -36,8 +36,8 @@ say() { printf '[demo] %s\n' "$*"; }
 if [[ "${SKIP_SETUP:-0}" != 1 ]]; then
   bash "$ROOT/scripts/setup_env.sh" || exit 1
 fi
-if [[ ! -f "$ROOT/ros2_residual_ik/node.py" ]]; then
-  say "ros2_residual_ik/node.py does not exist yet: the node has not been written" >&2
+if [[ ! -f "$ROOT/ros2_residual_ik/ros/node.py" ]]; then
+  say "ros2_residual_ik/ros/node.py does not exist yet: the node has not been written" >&2
   exit 1
 fi
 
@@ -59,12 +59,12 @@ trap 'stop_node; exit 130' INT TERM
 trap 'stop_node' EXIT
 
 say "starting the node: residual_ik_node --ros-args --params-file $PARAMS"
-"$PY" -m ros2_residual_ik.node --ros-args --params-file "$PARAMS" &
+"$PY" -m ros2_residual_ik.ros.node --ros-args --params-file "$PARAMS" &
 NODE_PID=$!
 
 say "sending the paper's example target (same as: residual-ik call --paper-example)…"
 say "(the first solve after a fresh install compiles numba kernels and can take minutes)"
-CALL=("$PY" -m ros2_residual_ik.client call)
+CALL=("$PY" -m ros2_residual_ik.ros.client call)
 [[ -x "$VENV/bin/residual-ik" ]] && CALL=("$VENV/bin/residual-ik" call)
 "${CALL[@]}" --paper-example --wait "$WAIT" \
   --response-timeout "$RESPONSE_TIMEOUT" --echo-trajectory /joint_trajectory &

@@ -1,4 +1,5 @@
-"""Tests of the client's parsing, quaternion and formatting helpers. No node is needed."""
+"""Tests of the command line's text parsing, the quaternion conversions and the client's
+formatting helpers. No node is needed."""
 import argparse
 import math
 import os
@@ -9,10 +10,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from ros2_residual_ik import client
-from ros2_residual_ik.client import (ClientError, build_call_request, build_parser,
-                                     parse_names, parse_numbers, parse_target,
-                                     quaternion_to_rotation, rotation_to_quaternion, send_plan)
+from ros2_residual_ik import paper
+from ros2_residual_ik.errors import InvalidTargetError
+from ros2_residual_ik.parsing import ParseError, parse_joint_names, parse_numbers, parse_pose
+from ros2_residual_ik.ros import client
+from ros2_residual_ik.ros.client import ClientError, build_call_request, build_parser, send_plan
+from ros2_residual_ik.transforms import (matrix_to_quaternion, normalize_quaternion,
+                                         quaternion_to_matrix)
+
+
+def rotation_to_quaternion(m):
+    return matrix_to_quaternion(m)
+
+
+def quaternion_to_rotation(q):
+    return quaternion_to_matrix(normalize_quaternion(q)[0])
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(REPO, "config", "seed_7dof.yaml")
@@ -37,38 +49,38 @@ def test_parse_numbers_scientific_and_negative():
 
 @pytest.mark.parametrize("text", ["", "  ", "[]", "1 two 3", "1 nan", "inf 1", None])
 def test_parse_numbers_rejects(text):
-    with pytest.raises(ClientError):
+    with pytest.raises(ParseError):
         parse_numbers(text, "--seed")
 
 
 def test_parse_numbers_message_names_option_and_word():
-    with pytest.raises(ClientError, match=r"--seed: 'abc' is not a number"):
+    with pytest.raises(ParseError, match=r"--seed: 'abc' is not a number"):
         parse_numbers("1 abc", "--seed")
 
 
-def test_parse_target_seven_numbers_normalizes_quaternion():
-    pos, quat = parse_target("1 2 3 0 0 0 2")
+def test_parse_pose_seven_numbers_normalizes_quaternion():
+    pos, quat = parse_pose("1 2 3 0 0 0 2")
     assert pos == (1.0, 2.0, 3.0)
     assert quat == (0.0, 0.0, 0.0, 1.0)
 
 
-def test_parse_target_three_numbers_only_with_position_only():
-    assert parse_target("1 2 3", position_only=True) == ((1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0))
-    with pytest.raises(ClientError, match="7 numbers"):
-        parse_target("1 2 3")
+def test_parse_pose_three_numbers_only_with_position_only():
+    assert parse_pose("1 2 3", position_only=True) == ((1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0))
+    with pytest.raises(ParseError, match="7 numbers"):
+        parse_pose("1 2 3")
 
 
 @pytest.mark.parametrize("text", ["1 2 3 4", "1 2 3 0 0 0 1 5", "1 2 3 0 0 0 0"])
-def test_parse_target_rejects_bad_counts_and_zero_quaternion(text):
-    with pytest.raises(ClientError):
-        parse_target(text)
+def test_parse_pose_rejects_bad_counts_and_zero_quaternion(text):
+    with pytest.raises(ParseError):
+        parse_pose(text)
 
 
-def test_parse_names():
-    assert parse_names(["a", "b,c", "d e"]) == ["a", "b", "c", "d", "e"]
-    assert parse_names(None) == []
-    with pytest.raises(ClientError, match="repeat"):
-        parse_names(["a", "a"])
+def test_parse_joint_names():
+    assert parse_joint_names(["a", "b,c", "d e"]) == ["a", "b", "c", "d", "e"]
+    assert parse_joint_names(None) == []
+    with pytest.raises(ParseError, match="repeat"):
+        parse_joint_names(["a", "a"])
 
 
 # ---------------------------------------------------------------- quaternions
@@ -129,18 +141,33 @@ def test_near_half_turns(x, y, z):
         assert np.allclose(quaternion_to_rotation(rotation_to_quaternion(r)), r, atol=1e-9)
 
 
+@pytest.mark.parametrize("scale", [1e-300, 1e-160, 1e154, 1e300, 1e307])
+def test_normalize_quaternion_neither_overflows_nor_underflows(scale):
+    q = np.array([1.19, 3.46, -8.97, 2.48])
+    unit, norm = normalize_quaternion(q * scale)
+    assert np.allclose(unit, q / np.linalg.norm(q), rtol=1e-12, atol=0)
+    assert norm > 0
+
+
+@pytest.mark.parametrize("bad", [[0, 0, 0, 0], [np.nan, 0, 0, 1], [np.inf, 0, 0, 1],
+                                 [1.0, 2.0, 3.0]])
+def test_normalize_quaternion_refuses_zero_and_non_finite(bad):
+    with pytest.raises(InvalidTargetError):
+        normalize_quaternion(bad)
+
+
 # ---------------------------------------------------------------- the paper's example
 
 def test_paper_example_target_is_fk_of_theta1():
     from ros2_residual_ik import load_robot
 
     ex = client.paper_example(CONFIG)
-    t = load_robot(CONFIG).fk(np.array(client.PAPER_THETA_1))
+    t = load_robot(CONFIG).fk(np.array(paper.THETA_1))
     assert np.allclose(ex["position"], t[:3, 3])
     assert np.allclose(quaternion_to_rotation(ex["quaternion"]), t[:3, :3], atol=1e-9)
     # FK(theta(1)) of the fitted model (shared/notes/seed-notes.md): p = (2.031, 0.749, 1.623)
     assert np.allclose(ex["position"], (2.031, 0.749, 1.623), atol=1e-3)
-    assert ex["seed"] == list(client.PAPER_THETA_0)
+    assert ex["seed"] == paper.THETA_0.tolist()
     assert ex["joint_names"] == [f"joint{i}" for i in range(1, 8)]
     assert ex["frame"] == "base_link"
 
@@ -184,7 +211,7 @@ def test_call_request_paper_example():
     fields = build_call_request(parse("call", "--paper-example", "--config", CONFIG))
     ex = client.paper_example(CONFIG)
     assert fields["position"] == list(ex["position"])
-    assert fields["seed"] == list(client.PAPER_THETA_0)
+    assert fields["seed"] == paper.THETA_0.tolist()
     assert fields["seed_names"] == ex["joint_names"]
 
 
@@ -355,7 +382,7 @@ def test_call_round_trip_with_a_stub_service(ros_stub, capsys):
                         req.target.pose.position.z], ex["position"])
     q = req.target.pose.orientation
     assert np.allclose([q.x, q.y, q.z, q.w], ex["quaternion"])
-    assert list(req.seed.position) == list(client.PAPER_THETA_0)
+    assert list(req.seed.position) == paper.THETA_0.tolist()
     assert req.mode == "speed" and req.timeout == 0.5 and req.publish_trajectory
     assert "SUCCESS (1)" in out and "joint7" in out and "3 points over 0.500 s" in out
     assert f"published on {traj_topic}:" in out and out.count("3 points over 0.500 s") == 2

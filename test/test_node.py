@@ -2,7 +2,7 @@
 
 The node under test spins on a SingleThreadedExecutor in a background thread, as main()
 runs it; the test client is a second node on its own executor thread, talking to it
-through DDS. Two tests start the node as a subprocess (`python -m ros2_residual_ik.node`).
+through DDS. Two tests start the node as a subprocess (`python -m ros2_residual_ik.ros.node`).
 """
 import os
 import subprocess
@@ -32,9 +32,9 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from ros2_residual_ik import load_robot, solve  # noqa: E402
 from ros2_residual_ik.config import read_parameter_file  # noqa: E402
 from ros2_residual_ik.oracle import pose_errors as oracle_pose_errors  # noqa: E402
-from ros2_residual_ik.node import ResidualIKNode  # noqa: E402
+from ros2_residual_ik.ros.node import ResidualIKNode  # noqa: E402
 from ros2_residual_ik.trajectory import synchronized_duration  # noqa: E402
-from ros2_residual_ik.client import pose_stamped_from_matrix  # noqa: E402
+from ros2_residual_ik.ros.conversions import pose_stamped_from_matrix  # noqa: E402
 
 SolveIK = srv.SolveIK
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -464,13 +464,13 @@ def test_runtime_parameter_changes_are_validated(ik):
     (result,) = ik.set_params(solver__step_rule="sideways")
     assert "step_rule" in result.reason
     # The node still solves with its old settings ...
-    assert ik.node._solver_options["tolerance"] == 1e-5
+    assert ik.node._solver.settings.tolerance == 1e-5
     T = goal(ik.robot)
     assert_good_solution(ik.robot, ik.call(request_for(T, seed=Q_HOME)), T)
     # ... and takes a good change.
     (result,) = ik.set_params(solver__timeout=0.01)
     assert result.successful
-    assert ik.node._solver_options["timeout"] == 0.01
+    assert ik.node._solver.settings.timeout == 0.01
     ik.set_params(solver__timeout=0.005)
 
 
@@ -570,7 +570,7 @@ def _burst(ik):
 # -- the executable ------------------------------------------------------------------------
 
 def _run_node(params_file, timeout=60):
-    return subprocess.run([sys.executable, "-m", "ros2_residual_ik.node", "--ros-args",
+    return subprocess.run([sys.executable, "-m", "ros2_residual_ik.ros.node", "--ros-args",
                            "--params-file", params_file], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout)
 
@@ -596,12 +596,12 @@ def test_invalid_configuration_refuses_to_start(tmp_path, line, parameter):
 
 
 def test_module_entry_point_serves():
-    """`python -m ros2_residual_ik.node --ros-args --params-file ...` answers solve_ik
+    """`python -m ros2_residual_ik.ros.node --ros-args --params-file ...` answers solve_ik
     and stops cleanly on SIGINT. It runs in a DDS domain of its own, beside the
     in-process node."""
     domain = (int(os.environ["ROS_DOMAIN_ID"]) + 1) % 230
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    proc = subprocess.Popen([sys.executable, "-m", "ros2_residual_ik.node", "--ros-args",
+    proc = subprocess.Popen([sys.executable, "-m", "ros2_residual_ik.ros.node", "--ros-args",
                              "--params-file", CONFIG], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ctx = rclpy.Context()

@@ -8,9 +8,8 @@ Two subcommands, registered on an argparse subparsers object by ``add_client_com
 ``send-target``
     Publish geometry_msgs/PoseStamped targets (teleoperation input) once or as a stream.
 
-The text parsing and quaternion helpers at the top import nothing from ROS, so they can be
-used and tested without a ROS installation; rclpy and the message packages are imported only
-when a command runs.
+The text parsers (``ros2_residual_ik.parsing``) need no ROS; rclpy and the message
+packages are imported only when a command runs, so a missing ROS is a one-line error.
 
 Exit codes: 0 success; 1 the node answered but found no solution; 2 bad arguments;
 3 ROS packages missing; 4 service not available; 5 no response in time; 130 interrupted.
@@ -19,16 +18,16 @@ import argparse
 import json
 import math
 import os
-import re
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-from .config import find_robot_config
-from .errors import ConfigError
-from .transforms import matrix_to_quaternion, quaternion_to_matrix
+from .. import paper
+from ..config import find_robot_config, load_robot
+from ..errors import ConfigError
+from ..parsing import ParseError, parse_joint_names, parse_numbers, parse_pose
+from ..solver import MODES
+from ..transforms import matrix_to_pose
 
 EXIT_OK = 0
 EXIT_NO_SOLUTION = 1
@@ -41,11 +40,6 @@ EXIT_INTERRUPTED = 130
 DEFAULT_SERVICE = "/solve_ik"
 DEFAULT_TOPIC = "target_pose"
 DEFAULT_CONFIG = "seed_7dof.yaml"
-
-# The numerical example of Goldenberg, Benhabib & Fenton (1985), Section V: the target is
-# the pose the seed_7dof robot reaches at theta(1); the solve starts at theta(0).
-PAPER_THETA_1 = (0.3533, 0.2841, 0.9001, 0.0966, -0.8976, -0.2368, 0.9067)
-PAPER_THETA_0 = (0.2172, 0.3914, 0.1651, 0.4032, 1.0723, -0.4137, 0.0601)
 
 # moveit_msgs/msg/MoveItErrorCodes values, as declared in SolveIK.srv.
 ERROR_CODE_NAMES = {
@@ -62,8 +56,6 @@ ERROR_CODE_NAMES = {
     -31: "NO_IK_SOLUTION",
 }
 
-MODES = ("speed", "distance", "objective")
-
 
 class ClientError(Exception):
     """An error to report in one line and exit with ``code`` (never a traceback)."""
@@ -71,112 +63,6 @@ class ClientError(Exception):
     def __init__(self, message, code=EXIT_USAGE):
         super().__init__(message)
         self.code = code
-
-
-# --------------------------------------------------------------------------------------
-# Text parsing (no ROS needed)
-# --------------------------------------------------------------------------------------
-
-_NUMBER_SEPARATORS = re.compile(r"[\s,;]+")
-
-
-def parse_numbers(text, what="value"):
-    """Numbers from text such as ``"1 2 3"``, ``"1, 2, 3"`` or ``"[1, 2, 3]"``.
-
-    Raises ClientError naming ``what`` if a word is not a finite number.
-    """
-    if text is None:
-        raise ClientError(f"{what}: no numbers given")
-    if isinstance(text, (list, tuple)):
-        text = " ".join(str(t) for t in text)
-    stripped = text.strip().strip("[]()").strip()
-    if not stripped:
-        raise ClientError(f"{what}: no numbers given")
-    values = []
-    for word in _NUMBER_SEPARATORS.split(stripped):
-        if not word:
-            continue
-        try:
-            value = float(word)
-        except ValueError:
-            raise ClientError(f"{what}: {word!r} is not a number (got {text!r})") from None
-        if not math.isfinite(value):
-            raise ClientError(f"{what}: {word!r} is not a finite number")
-        values.append(value)
-    if not values:
-        raise ClientError(f"{what}: no numbers given")
-    return values
-
-
-def normalize_quaternion(q, what="quaternion"):
-    """``q`` (x, y, z, w) scaled to unit length; ClientError if it has (nearly) zero length."""
-    q = np.asarray(q, dtype=float)
-    norm = float(np.linalg.norm(q))
-    if not math.isfinite(norm) or norm < 1e-9:
-        raise ClientError(f"{what}: the quaternion (x y z w) has zero length")
-    return q / norm
-
-
-def parse_target(text, position_only=False):
-    """Position and unit quaternion from ``"x y z qx qy qz qw"``.
-
-    Three numbers (a position) are accepted when ``position_only`` is set; the orientation is
-    then the identity. Returns ``(position, quaternion)`` as tuples of floats, ROS order
-    (x, y, z, w) for the quaternion.
-    """
-    values = parse_numbers(text, "--target")
-    if len(values) == 7:
-        quat = normalize_quaternion(values[3:], "--target")
-        return tuple(values[:3]), tuple(float(v) for v in quat)
-    if len(values) == 3 and position_only:
-        return tuple(values), (0.0, 0.0, 0.0, 1.0)
-    hint = " (or 3 with --position-only)" if not position_only else " or 3"
-    raise ClientError(f"--target needs 7 numbers \"x y z qx qy qz qw\"{hint}; "
-                      f"got {len(values)}: {text!r}")
-
-
-def parse_names(words):
-    """Joint names from a list of words that may themselves hold spaces or commas."""
-    if not words:
-        return []
-    if isinstance(words, str):
-        words = [words]
-    names = []
-    for word in words:
-        names.extend(n for n in _NUMBER_SEPARATORS.split(word.strip().strip("[]")) if n)
-    if len(set(names)) != len(names):
-        raise ClientError(f"--joint-names: names repeat: {names}")
-    return names
-
-
-# --------------------------------------------------------------------------------------
-# Rotations (no ROS needed)
-# --------------------------------------------------------------------------------------
-
-def rotation_to_quaternion(matrix):
-    """Unit quaternion (x, y, z, w), w >= 0, of a 3x3 rotation matrix or a 4x4 transform."""
-    m = np.asarray(matrix, dtype=float)
-    if m.shape not in ((3, 3), (4, 4)):
-        raise ValueError(f"expected a 3x3 rotation or 4x4 transform, got shape {m.shape}")
-    r = m[:3, :3]
-    if not np.all(np.isfinite(r)):
-        raise ValueError("the rotation matrix is not finite")
-    if abs(np.linalg.det(r)) < 1e-6:
-        raise ValueError("the matrix is not a rotation")
-    return tuple(float(v) for v in matrix_to_quaternion(r))
-
-
-def quaternion_to_rotation(q):
-    """3x3 rotation matrix of a quaternion (x, y, z, w); the quaternion is normalized first."""
-    return quaternion_to_matrix(normalize_quaternion(q))
-
-
-def transform_to_pose(transform):
-    """``(position, quaternion)`` of a 4x4 homogeneous transform."""
-    t = np.asarray(transform, dtype=float)
-    if t.shape != (4, 4):
-        raise ValueError(f"expected a 4x4 transform, got shape {t.shape}")
-    return tuple(float(v) for v in t[:3, 3]), rotation_to_quaternion(t)
 
 
 # --------------------------------------------------------------------------------------
@@ -199,14 +85,13 @@ def paper_example(config=None):
     Returns a dict with ``position``, ``quaternion`` (x, y, z, w), ``seed``, ``joint_names``
     and ``frame`` (the robot's base frame).
     """
-    from . import load_robot  # the solver core; imports nothing from ROS
-
     robot = load_robot(str(find_config(config)))
-    if robot.n != len(PAPER_THETA_1):
+    if robot.n != len(paper.THETA_1):
         raise ClientError(f"--paper-example needs the 7-joint seed_7dof robot; "
                           f"{robot.name} has {robot.n} joints")
-    position, quaternion = transform_to_pose(robot.fk(np.array(PAPER_THETA_1)))
-    return {"position": position, "quaternion": quaternion, "seed": list(PAPER_THETA_0),
+    position, quaternion = matrix_to_pose(robot.fk(paper.THETA_1))
+    return {"position": position.tolist(), "quaternion": quaternion.tolist(),
+            "seed": paper.THETA_0.tolist(),
             "joint_names": list(robot.joint_names), "frame": robot.base_frame}
 
 
@@ -229,9 +114,9 @@ def build_call_request(args):
     elif args.target is None:
         raise ClientError("give --target \"x y z qx qy qz qw\" or --paper-example")
     else:
-        position, quaternion = parse_target(args.target, args.position_only)
+        position, quaternion = parse_pose(args.target, args.position_only)
 
-    names = parse_names(args.joint_names)
+    names = parse_joint_names(args.joint_names)
     if args.seed is not None:
         seed = parse_numbers(args.seed, "--seed")
     elif example is not None:
@@ -299,30 +184,12 @@ def _import_ros(need_interfaces):
                               "install/setup.bash", EXIT_ROS_MISSING) from None
 
 
-def pose_stamped_from_matrix(T, frame="", stamp=None):
-    """geometry_msgs/PoseStamped of a 4x4 transform (needs the ROS message packages)."""
-    position, quaternion = transform_to_pose(T)
-    return _pose_stamped(frame, position, quaternion, stamp)
-
-
-def _pose_stamped(frame, position, quaternion, stamp=None):
-    from geometry_msgs.msg import PoseStamped
-
-    msg = PoseStamped()
-    msg.header.frame_id = frame
-    if stamp is not None:
-        msg.header.stamp = stamp
-    p, q = msg.pose.position, msg.pose.orientation
-    p.x, p.y, p.z = (float(v) for v in position)
-    q.x, q.y, q.z, q.w = (float(v) for v in quaternion)
-    return msg
-
-
 def _make_request(fields):
     from ros2_residual_ik_interfaces.srv import SolveIK
 
+    from .conversions import pose_stamped
     req = SolveIK.Request()
-    req.target = _pose_stamped(fields["frame"], fields["position"], fields["quaternion"])
+    req.target = pose_stamped(fields["frame"], fields["position"], fields["quaternion"])
     req.seed.name = list(fields["seed_names"])
     req.seed.position = [float(v) for v in fields["seed"]]
     req.timeout = fields["timeout"]
@@ -330,10 +197,6 @@ def _make_request(fields):
     req.position_only = fields["position_only"]
     req.publish_trajectory = fields["publish_trajectory"]
     return req
-
-
-def _duration(d):
-    return d.sec + d.nanosec * 1e-9
 
 
 def response_to_dict(resp):
@@ -416,8 +279,9 @@ class _Ros:
 
 
 def trajectory_to_dict(traj):
+    from .conversions import seconds_from_duration
     return {"joint_names": list(traj.joint_names),
-            "points": [{"time_from_start": _duration(p.time_from_start),
+            "points": [{"time_from_start": seconds_from_duration(p.time_from_start),
                         "positions": [float(v) for v in p.positions],
                         "velocities": [float(v) for v in p.velocities]}
                        for p in traj.points]}
@@ -511,12 +375,14 @@ def run_call(args):
 
 
 def run_send_target(args):
-    position, quaternion = parse_target(args.target, args.position_only)
+    position, quaternion = parse_pose(args.target, args.position_only)
     count, rate = send_plan(args)
     if args.wait < 0:
         raise ClientError("--wait must not be negative")
     _import_ros(need_interfaces=False)
     from geometry_msgs.msg import PoseStamped
+
+    from .conversions import pose_stamped
 
     ros = _Ros(f"residual_ik_send_target_{os.getpid()}")
     tty = sys.stdout.isatty()
@@ -537,7 +403,7 @@ def run_send_target(args):
         last_print = 0.0
         try:
             while count is None or sent < count:
-                msg = _pose_stamped(args.frame, position, quaternion,
+                msg = pose_stamped(args.frame, position, quaternion,
                                     ros.node.get_clock().now().to_msg())
                 pub.publish(msg)
                 sent += 1
@@ -652,6 +518,9 @@ def _guarded(name, run):
         except ClientError as exc:
             print(f"residual-ik {name}: error: {exc}", file=sys.stderr)
             return exc.code
+        except ParseError as exc:
+            print(f"residual-ik {name}: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
         except KeyboardInterrupt:
             print(f"residual-ik {name}: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
@@ -675,7 +544,7 @@ def build_parser(prog="residual-ik"):
 
 
 def main(argv=None):
-    """``python -m ros2_residual_ik.client call|send-target ...``"""
+    """``python -m ros2_residual_ik.ros.client call|send-target ...``"""
     args = build_parser().parse_args(argv)
     return args.func(args)
 

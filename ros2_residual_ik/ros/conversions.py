@@ -1,0 +1,147 @@
+"""Conversions between ROS messages and the core's arrays: Pose -> 4x4, JointState ->
+seed, Trajectory -> JointTrajectory, 4x4 -> PoseStamped, and durations."""
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import Pose, PoseStamped
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..errors import ConfigError, InvalidSeedError, InvalidTargetError
+from ..robot import Robot
+from ..trajectory import Trajectory
+from ..transforms import matrix_to_pose, normalize_quaternion, pose_to_matrix
+
+
+def matrix_from_pose(pose: Pose) -> tuple[np.ndarray, str]:
+    """(4x4, note) of a geometry_msgs/Pose. NaN/inf and a zero quaternion raise
+    InvalidTargetError; a non-unit quaternion is normalised and the note says so."""
+    p, o = pose.position, pose.orientation
+    xyz = np.array([p.x, p.y, p.z])
+    if not np.all(np.isfinite(xyz)):
+        raise InvalidTargetError("target position contains NaN or inf")
+    quat, norm = normalize_quaternion([o.x, o.y, o.z, o.w])
+    note = ""
+    if abs(norm - 1.0) > 1e-6:
+        note = f"orientation quaternion normalised (norm was {norm:.6g})"
+    return pose_to_matrix(xyz, quat), note
+
+
+def pose_stamped(frame: str, position: Sequence[float], quaternion: Sequence[float],
+                 stamp=None) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    if stamp is not None:
+        msg.header.stamp = stamp
+    p, q = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in position)
+    q.x, q.y, q.z, q.w = (float(v) for v in quaternion)
+    return msg
+
+
+def pose_stamped_from_matrix(T: np.ndarray, frame: str = "", stamp=None) -> PoseStamped:
+    position, quaternion = matrix_to_pose(T)
+    return pose_stamped(frame, position, quaternion, stamp)
+
+
+def duration_from_seconds(t: float) -> Duration:
+    ns = int(round(t * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def seconds_from_duration(d: Duration) -> float:
+    return d.sec + d.nanosec * 1e-9
+
+
+def seed_from_joint_state(robot: Robot, js: JointState) -> np.ndarray:
+    """The seed of a request: positions by name (any order) or, without names, in the
+    robot's joint order. Raises InvalidSeedError naming what is wrong."""
+    positions = list(js.position)
+    if not js.name:
+        if len(positions) != robot.n:
+            raise InvalidSeedError(f"seed has {len(positions)} unnamed positions; expected "
+                                   f"{robot.n} in the order {robot.joint_names}")
+        q = np.array(positions, dtype=float)
+    else:
+        names = list(js.name)
+        if len(names) != len(positions):
+            raise InvalidSeedError(f"seed has {len(names)} names but {len(positions)} "
+                                   "positions")
+        index = {name: i for i, name in enumerate(robot.joint_names)}
+        unknown = [n for n in names if n not in index]
+        if unknown:
+            raise InvalidSeedError(f"seed names unknown joints {unknown}; the robot has "
+                                   f"{robot.joint_names}")
+        if len(set(names)) != len(names):
+            raise InvalidSeedError("seed names a joint twice")
+        missing = [n for n in robot.joint_names if n not in names]
+        if missing:
+            raise InvalidSeedError(f"seed lacks joints {missing}")
+        q = np.empty(robot.n)
+        for n, v in zip(names, positions):
+            q[index[n]] = v
+    if not np.all(np.isfinite(q)):
+        raise InvalidSeedError("seed contains NaN or inf")
+    return q
+
+
+def joint_trajectory(joint_names: Sequence[str], traj: Trajectory,
+                     hold_time: float) -> JointTrajectory:
+    """A JointTrajectory as joint_trajectory_controller takes it: the start sample (t = 0,
+    the current state) left out, time_from_start strictly increasing, header stamp 0
+    (start now), ending at rest on the goal. A motion shorter than a microsecond holds the
+    goal, ``hold_time`` in."""
+    msg = JointTrajectory()
+    msg.joint_names = list(joint_names)
+    if traj.duration < 1e-6:
+        zero = [0.0] * len(joint_names)
+        msg.points = [JointTrajectoryPoint(positions=traj.positions[-1].tolist(),
+                                           velocities=zero, accelerations=zero,
+                                           time_from_start=duration_from_seconds(hold_time))]
+        return msg
+    pos, vel, acc = traj.positions.tolist(), traj.velocities.tolist(), \
+        traj.accelerations.tolist()
+    msg.points = [JointTrajectoryPoint(positions=pos[k], velocities=vel[k],
+                                       accelerations=acc[k],
+                                       time_from_start=duration_from_seconds(traj.times[k]))
+                  for k in range(1, len(traj.times))]
+    return msg
+
+
+def fixed_frames_from_parameters(names, poses) -> dict[str, np.ndarray]:
+    """{frame: 4x4 pose in the base frame} from ``fixed_frames.names`` and
+    ``fixed_frames.poses`` (x y z qx qy qz qw per name). Raises ConfigError naming the
+    parameter."""
+    if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
+        raise ConfigError("must be a list of frame names", "fixed_frames.names")
+    try:
+        values = np.array(poses, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ConfigError("must be numbers (x y z qx qy qz qw per frame)",
+                          "fixed_frames.poses") from None
+    if values.size != 7 * len(names):
+        raise ConfigError(f"has {values.size} numbers; {len(names)} frames in "
+                          "fixed_frames.names need 7 each (x y z qx qy qz qw)",
+                          "fixed_frames.poses")
+    frames = {}
+    for k, name in enumerate(names):
+        pose = values[7 * k:7 * k + 7]
+        try:
+            if not np.all(np.isfinite(pose[:3])):
+                raise InvalidTargetError("position is not finite")
+            quat, _ = normalize_quaternion(pose[3:])
+        except InvalidTargetError as exc:
+            raise ConfigError(f"frame {name!r}: {exc}", "fixed_frames.poses") from None
+        frames[name] = pose_to_matrix(pose[:3], quat)
+    return frames
+
+
+def stamp_seconds(stamp) -> Optional[float]:
+    """A header stamp in seconds, or None for a zero stamp ("now")."""
+    if not (stamp.sec or stamp.nanosec):
+        return None
+    return stamp.sec + stamp.nanosec * 1e-9
+

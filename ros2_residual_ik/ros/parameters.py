@@ -1,0 +1,185 @@
+"""Every parameter of the residual_ik node in one declarative table: name, default, type,
+range, description and whether it is read-only, in the spirit of the YAML tables that
+generate_parameter_library reads for pick_ik and joint_trajectory_controller.
+
+The node declares these with ``ParameterDescriptor``s (so ``ros2 param describe`` shows
+them) and checks every runtime update here, in ``check_update``. Robot-model parameters
+(``kinematics``, ``joint_names``, ``dh_*``, limits, ``urdf_path``, ``fixed_frames.*``,
+...) are whatever the parameter file sets; they are declared read-only.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Callable, Optional
+
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+
+from ..planning import PlanningSettings
+from ..solver import SETTING_NAMES, Settings
+
+Check = Callable[[Any], Optional[str]]
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def positive(v) -> Optional[str]:
+    return None if _number(v) and v > 0 else f"must be a positive number, got {v!r}"
+
+
+def non_negative(v) -> Optional[str]:
+    return None if _number(v) and v >= 0 else f"must be a number >= 0, got {v!r}"
+
+
+def fraction(v) -> Optional[str]:
+    return None if _number(v) and 0 < v <= 1 else f"must lie in (0, 1], got {v!r}"
+
+
+def boolean(v) -> Optional[str]:
+    return None if isinstance(v, bool) else f"must be true or false, got {v!r}"
+
+
+def count(v) -> Optional[str]:
+    return None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 \
+        else f"must be an integer >= 1, got {v!r}"
+
+
+def text(v) -> Optional[str]:
+    return None if isinstance(v, str) else f"must be a string, got {v!r}"
+
+
+def anything(v) -> Optional[str]:
+    return None
+
+
+CONSTRAINTS = {positive: "> 0", non_negative: ">= 0 (0: off)", fraction: "in (0, 1]",
+               boolean: "true | false", count: "integer >= 1", text: "", anything: ""}
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    name: str
+    default: Any
+    description: str
+    check: Check
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        # Floats are dynamically typed so that a file's `timeout: 1` is not a type error;
+        # `check` keeps them numbers.
+        kind = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+                str: ParameterType.PARAMETER_STRING}.get(type(self.default))
+        return ParameterDescriptor(
+            name=self.name, description=self.description, read_only=self.read_only,
+            type=kind or ParameterType.PARAMETER_NOT_SET, dynamic_typing=kind is None,
+            additional_constraints=CONSTRAINTS.get(self.check, ""))
+
+
+NODE_PARAMETERS = [
+    ParameterSpec("joint_state_timeout", 1.0, "joint_states older than this [s] count as "
+                  "stale (0: never)", non_negative),
+    ParameterSpec("target_max_age", 0.5, "target_pose messages older than this [s] by "
+                  "their header stamp are dropped", positive),
+    ParameterSpec("max_request_timeout", 10.0, "largest SolveIK timeout [s] a request may "
+                  "ask for", positive),
+    ParameterSpec("robot_description", "", "URDF text, used when kinematics is 'urdf'; a "
+                  "change reloads the robot", text),
+]
+
+_TRAJECTORY_TEXT = {
+    "sample_period": ("trajectory sample period [s]", positive),
+    "velocity_scaling": ("fraction of max_velocity to use", fraction),
+    "acceleration_scaling": ("fraction of max_acceleration to use", fraction),
+    "cartesian": ("true: move the tip along a straight line (lerp + slerp)", boolean),
+    "cartesian_step": ("largest translation between Cartesian waypoints [m]", positive),
+    "cartesian_angle_step": ("largest rotation between Cartesian waypoints [rad]", positive),
+    "cartesian_max_waypoints": ("refuse straight lines needing more waypoints", count),
+    "max_joint_jump": ("largest joint change between Cartesian waypoints [rad or m]; a "
+                       "bigger one is a branch jump and is refused", positive),
+}
+TRAJECTORY_PARAMETERS = [
+    ParameterSpec(f"trajectory.{f.name}", f.default, *_TRAJECTORY_TEXT[f.name])
+    for f in fields(PlanningSettings)]
+
+_SOLVER_TEXT = {
+    "tolerance": "position [m] and orientation [rad] error bound",
+    "timeout": "wall-clock budget of a solve [s], restarts included",
+    "epsilon": "eq. 41 threshold on G (default tolerance^2)",
+    "residual": "orientation residual: xyz (eq. 7) | euler (eq. 5) | ypr (eq. 6) | rotvec",
+    "jacobian": "analytic (Appendix I) | numeric | broyden (eqs. 12-14)",
+    "jacobian_refresh": "Broyden: recompute the true Jacobian every m iterations",
+    "step_rule": "trust_region (Steps 3-6) | line_search (eqs. 27-30) | "
+                 "levenberg_marquardt (Appendix II)",
+    "inverse": "auto | generalized (Case 1, eqs. 15-17) | partitioned (Case 2, eqs. 18-26)",
+    "objective": "M1 | M2 | M3 | paper (eqs. 45-48)",
+    "limit_strategy": "shrink (Step 6) | clamp",
+    "mode": "speed | distance | objective",
+    "position_only": "ignore the orientation",
+    "weights": "per-axis weights of r (x, y, z, rx, ry, rz)",
+    "tolerances": "per-axis bounds on |r_i| in the end-effector frame",
+    "dstep": "smallest trust radius DSTEP (eq. 40)",
+    "dmax": "largest trust radius DMAX",
+    "beta": "trust radius / lambda reduction factor (eq. 40)",
+    "xi": "local-minimum test factor (eq. 34)",
+    "nu0": "Levenberg-Marquardt nu(0) (Appendix II)",
+    "nu_factor": "Levenberg-Marquardt nu growth factor (Appendix II)",
+    "max_iterations": "iterations per attempt",
+    "restarts": "random restarts within the timeout",
+    "max_restarts": "restart limit (-1: as many as the timeout allows)",
+    "random_seed": "seed of the restarts' random numbers",
+    "seed_limit_tolerance": "seeds this close outside a limit are clipped",
+}
+# Settings with a None default are declared only when the file sets them: a ROS
+# parameter has no null. `history` is a debugging aid of the core, not a node setting.
+SOLVER_PARAMETERS = [
+    ParameterSpec(f"solver.{f.name}", f.default,
+                  _SOLVER_TEXT.get(f.name, "solver setting (README: Options)"), anything)
+    for f in fields(Settings) if f.default is not None and f.name != "history"]
+
+SPECS = {s.name: s for s in NODE_PARAMETERS + TRAJECTORY_PARAMETERS + SOLVER_PARAMETERS}
+RUNTIME = {"use_sim_time"}   # rclpy's own, changeable
+
+
+def robot_model_descriptor(name: str) -> ParameterDescriptor:
+    return ParameterDescriptor(name=name, read_only=True, dynamic_typing=True,
+                               description="robot model, read at start-up")
+
+
+def check_update(name: str, value: Any) -> Optional[str]:
+    """Why a runtime change of ``name`` to ``value`` is refused, or None if it may be
+    applied. Solver settings are further checked by building a Solver with them."""
+    spec = SPECS.get(name)
+    if spec is not None:
+        error = spec.check(value)
+        return f"{name}: {error}" if error else None
+    if name.startswith("solver."):
+        key = name[len("solver."):]
+        return None if key in SETTING_NAMES else (
+            f"{name}: unknown solver option; known: {', '.join(sorted(SETTING_NAMES))}")
+    if name.startswith("trajectory."):
+        return (f"{name}: unknown trajectory setting; known: "
+                f"{', '.join(s.name for s in TRAJECTORY_PARAMETERS)}")
+    if name in RUNTIME:
+        return None
+    return f"{name} is read at start-up (robot model); restart the node to change it"
+
+
+def plain(value: Any) -> Any:
+    """ROS parameter values as the core expects them (lists, not array.array)."""
+    if isinstance(value, (tuple,)) or type(value).__name__ == "array":
+        return list(value)
+    return value
+
+
+def solver_options(values: dict) -> dict:
+    """The ``solver.*`` values as Solver options (lists as tuples, so they hash)."""
+    return {k[len("solver."):]: (tuple(v) if isinstance(v, list) else v)
+            for k, v in values.items()
+            if k.startswith("solver.") and k[len("solver."):] in SETTING_NAMES}
+
+
+def planning_settings(values: dict) -> PlanningSettings:
+    return PlanningSettings(**{f.name: values[f"trajectory.{f.name}"]
+                               for f in fields(PlanningSettings)})
