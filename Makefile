@@ -4,13 +4,14 @@
 #   make test   set up the environment, run the test suite
 #   make bench  set up the environment, run the IK benchmark (BENCH_ARGS=--quick for a
 #               short run)
+#   make lint   ruff over the whole tree (ruff.toml)
 VENV ?= .venv
 PYTHON := $(VENV)/bin/python
 BENCH_ARGS ?=
 
 export VENV
 
-.PHONY: setup run test bench clean
+.PHONY: setup run test bench lint clean
 
 setup:
 	@bash scripts/setup_env.sh
@@ -20,6 +21,10 @@ run: setup
 
 test: setup
 	$(PYTHON) -m pytest -q
+
+lint: setup
+	@$(PYTHON) -m ruff --version >/dev/null 2>&1 || $(PYTHON) -m pip install --quiet ruff
+	$(PYTHON) -m ruff check .
 
 bench: setup
 	$(PYTHON) bench/ik_bench.py $(BENCH_ARGS)

@@ -6,12 +6,15 @@ maps (``solver:``, ``trajectory:``) are ROS's dotted parameter names.
 import os
 import sys
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import yaml
 
 from .errors import ConfigError, EmptyChainError
 from .robot import Joint, Robot, dh_chain, joint_transform, xyz_rpy_transform
+from .solver import SETTING_NAMES
+from .urdf import parse_urdf
 
 KINEMATICS = ("dh", "modified_dh", "urdf")
 PACKAGE = "ros2_residual_ik"
@@ -98,14 +101,13 @@ def _transform(params, prefix):
     return xyz_rpy_transform(xyz, rpy)
 
 
-def robot_from_parameters(params, base_dir="."):
+def robot_from_parameters(params: dict, base_dir: str = ".") -> Robot:
     """Build a Robot from a flat parameter dict (dotted names), checking every array."""
     kind = params.get("kinematics", "dh")
     if kind not in KINEMATICS:
         raise ConfigError(f"is {kind!r}; expected one of {', '.join(KINEMATICS)}",
                           "kinematics")
     solver = {k[len("solver."):]: v for k, v in params.items() if k.startswith("solver.")}
-    from .solver import SETTING_NAMES
     for key in solver:
         if key not in SETTING_NAMES:
             raise ConfigError(f"unknown solver setting; known: {', '.join(sorted(SETTING_NAMES))}",
@@ -115,7 +117,6 @@ def robot_from_parameters(params, base_dir="."):
     name = str(params.get("robot_name", "robot"))
 
     if kind == "urdf":
-        from .urdf import parse_urdf
         text = params.get("robot_description") or ""
         if not text:
             path = params.get("urdf_path")
@@ -173,7 +174,8 @@ def robot_from_parameters(params, base_dir="."):
                  solver_settings=solver)
 
 
-def load_robot(path, base_link=None, tip_link=None, **overrides):
+def load_robot(path, base_link: Optional[str] = None, tip_link: Optional[str] = None,
+               **overrides) -> Robot:
     """A Robot from a ROS 2 parameter file, or from a URDF file with ``base_link`` and
     ``tip_link``. Keyword ``overrides`` replace parameters (dotted names allowed as
     ``solver__tolerance``)."""

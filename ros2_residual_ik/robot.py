@@ -1,5 +1,6 @@
 """The robot model: a serial chain of revolute, continuous and prismatic joints."""
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 
@@ -86,8 +87,9 @@ class Robot:
     ``tip`` is the fixed transform from the last joint's moving frame to the tip frame.
     """
 
-    def __init__(self, joints, tip=None, name="robot", base_frame="base_link",
-                 tip_frame="tool0", solver_settings=None, source=None):
+    def __init__(self, joints: list[Joint], tip: Optional[np.ndarray] = None,
+                 name: str = "robot", base_frame: str = "base_link", tip_frame: str = "tool0",
+                 solver_settings: Optional[dict] = None, source: Optional[str] = None):
         if len(joints) == 0:
             raise EmptyChainError("the kinematic chain has no movable joint", "joint_names")
         names = [j.name for j in joints]
@@ -146,15 +148,15 @@ class Robot:
 
     # -- description ---------------------------------------------------------------------
     @property
-    def n(self):
+    def n(self) -> int:
         return len(self.joints)
 
     @property
-    def joint_names(self):
+    def joint_names(self) -> list[str]:
         return [j.name for j in self.joints]
 
     @property
-    def joint_types(self):
+    def joint_types(self) -> list[str]:
         return [j.type for j in self.joints]
 
     def __repr__(self):
@@ -162,7 +164,7 @@ class Robot:
                 f"tip_frame={self.tip_frame!r})")
 
     # -- kinematics ----------------------------------------------------------------------
-    def check_q(self, q, what="q"):
+    def check_q(self, q, what: str = "q") -> np.ndarray:
         q = np.asarray(q, dtype=float).reshape(-1)
         if q.shape[0] != self.n:
             raise InvalidSeedError(f"{what} has {q.shape[0]} values; {self.name} has "
@@ -171,7 +173,7 @@ class Robot:
             raise InvalidSeedError(f"{what} contains NaN or inf: {q.tolist()}")
         return np.ascontiguousarray(q)
 
-    def fk(self, q, all_frames=False):
+    def fk(self, q, all_frames: bool = False) -> np.ndarray:
         """Tip pose T_n(q) of eq. 2 as a 4x4 array; with ``all_frames`` an (n+1, 4, 4)
         array of every joint's moving frame followed by the tip, all in the base frame."""
         q = self.check_q(q)
@@ -184,7 +186,7 @@ class Robot:
         T[:3, 3] = p
         return T
 
-    def jacobian(self, q, frame="end_effector"):
+    def jacobian(self, q, frame: str = "end_effector") -> np.ndarray:
         """Manipulator Jacobian of Appendix I (6 x n, linear rows over angular rows), in the
         end-effector frame (the paper's) or, with ``frame="base"``, in the base frame."""
         if frame not in ("end_effector", "base"):
@@ -195,13 +197,13 @@ class Robot:
                                frame == "base")
         return J
 
-    def within_limits(self, q, tol=0.0):
+    def within_limits(self, q, tol: float = 0.0) -> bool:
         q = np.asarray(q, dtype=float)
         lim = self.limited
         return bool(np.all(q[lim] >= self.lower[lim] - tol)
                     and np.all(q[lim] <= self.upper[lim] + tol))
 
-    def wrap(self, q):
+    def wrap(self, q) -> np.ndarray:
         """Continuous joints wrapped to (-pi, pi]; other joints unchanged."""
         q = np.array(q, dtype=float)
         c = ~self.limited
@@ -209,7 +211,7 @@ class Robot:
             q[c] = wrap_angle(q[c])
         return q
 
-    def joint_distance(self, q_from, q_to):
+    def joint_distance(self, q_from, q_to) -> np.ndarray:
         """q_to - q_from per joint, continuous joints by the shortest turn."""
         d = np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float)
         c = ~self.limited
@@ -217,11 +219,11 @@ class Robot:
             d[c] = wrap_angle(d[c])
         return d
 
-    def unwrap(self, q_from, q_to):
+    def unwrap(self, q_from, q_to) -> np.ndarray:
         """q_to with each continuous joint moved to the turn nearest q_from (for motion)."""
         return np.asarray(q_from, dtype=float) + self.joint_distance(q_from, q_to)
 
-    def random_q(self, rng):
+    def random_q(self, rng: np.random.Generator) -> np.ndarray:
         """Joint values uniform within the limits ((-pi, pi] for continuous joints)."""
         lo = np.where(self.limited, self.lower, -np.pi)
         hi = np.where(self.limited, self.upper, np.pi)
