@@ -15,7 +15,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 from ros2_residual_ik import load_robot, steps  # noqa: E402
-from ros2_residual_ik.solver import _prepare  # noqa: E402
+from ros2_residual_ik.solver import Solver  # noqa: E402
 
 
 def numpy_iteration(robot, q, T_target):
@@ -66,13 +66,16 @@ def main(names):
         rng = np.random.default_rng(0)
         q = robot.random_q(rng)
         T = robot.fk(robot.random_q(rng))
-        s, p = _prepare(robot, {})
+        solver = Solver(robot)
+        p = solver._problem
         Rt, pt = np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])
         hG, hS = np.empty(0), np.empty(0, dtype=np.int64)
         # max_iterations=1: one full iteration of the compiled solver per call
         compiled = lambda: steps.solve_attempt(  # noqa: E731
             p.chain, Rt, pt, p.w, p.rows, p.kind, q, robot.lower, robot.upper,
-            robot.limited, p.jacobian, p.step_rule, p.limit_rule, 1, 10, p.params, hG, hS)
+            robot.limited, p.jacobian, p.step_rule, p.limit_rule, 1, 10, p.params, hG, hS,
+            steps.NO_CASE2, p.zw, q, robot.mid, robot.max_velocity, robot.max_acceleration,
+            0, np.inf)
         compiled()
         t_np = timed(lambda: numpy_iteration(robot, q, T), number=500)
         t_c = timed(compiled)
