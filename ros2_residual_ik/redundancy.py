@@ -523,12 +523,10 @@ def powell(C, dvec, x, D, x0, q, box, zw, q_start, mid, vmax, amax, chain, Jw, b
 
 
 @njit(cache=True)
-def partitioned_correction(J, r, rows, q, q_start, lower, upper, limited, box, zw, mid,
-                           vmax, amax, chain):
-    """delta_NR of Step 2, Case 2 (a)-(e): partition J (eq. 18), the constants a and b
-    (eq. 20), the feasible domain of dA (eqs. 23-26), the optimal dA* for Z (eq. 21), and
-    the assembled correction (eq. 19). Returns (ok, delta); ok is False when no dA keeps
-    the whole step within the limits (the caller then uses Case 1).
+def step_problem(J, r, rows, q, lower, upper, limited, box):
+    """Step 2, Case 2 (a)-(c): partition J (eq. 18), the constants a and b (eq. 20), and
+    the feasible domain of dA (eqs. 23-26). Returns (x0, D, C, dvec, blo, bhi, ridx,
+    aidx): q + delta = x0 + D dA, the polytope C dA <= dvec, and the box of dA.
 
     Beyond the paper, each free correction's self-motion D[:, b] dA_b is bounded by
     ``box``: the trust radius, so that Z is minimised over steps Step 5 can take. Over a
@@ -595,6 +593,19 @@ def partitioned_correction(J, r, rows, q, q_start, lower, upper, limited, box, z
         C[row + 1, b] = -1.0
         dvec[row + 1] = -blo[b]
         row += 2
+    return x0, D, C, dvec, blo, bhi, ridx, aidx
+
+
+@njit(cache=True)
+def partitioned_correction(J, r, rows, q, q_start, lower, upper, limited, box, zw, mid,
+                           vmax, amax, chain):
+    """delta_NR of Step 2, Case 2 (a)-(e): ``step_problem``'s partition, constants and
+    feasible domain, then the optimal dA* for Z (eq. 21) and the assembled correction
+    (eq. 19). Returns (ok, delta); ok is False when no dA keeps the whole step within the
+    limits (the caller then uses Case 1)."""
+    n = q.shape[0]
+    x0, D, C, dvec, blo, bhi, _, _ = step_problem(J, r, rows, q, lower, upper, limited, box)
+    k = D.shape[1]
     quadratic = zw[T_M1] == 0.0 and zw[T_MANIP] == 0.0
     has_quadratic = zw[T_M2] + zw[T_M3] > 0.0
     Jw = np.empty((6, n))
@@ -657,5 +668,6 @@ def case2_correction(robot, J, r, q, q_start, objective, box: float = 20.0):
                                        robot.lower, robot.upper, robot.limited, float(box),
                                        objective.weights, robot.mid, robot.max_velocity,
                                        robot.max_acceleration, chain)
-    ridx, aidx, _ = select_columns(J)
+    ridx, aidx = step_problem(J, r, rows, q, robot.lower, robot.upper, robot.limited,
+                              float(box))[6:]
     return bool(ok), delta, ridx, aidx
