@@ -453,16 +453,19 @@ class Solver:
                                                     steps.MAX_ITERATIONS):
                 # a failed Case 2 attempt is retried from the same start with Case 1
                 # steps, whose solution the Case 2 self-motion steps then polish
+                hG2 = np.full(hist_n, np.nan) if hist_n else _HIST_EMPTY
+                hS2 = np.full(hist_n, -1, dtype=np.int64) if hist_n else _HIST_EMPTY_I
                 retry = steps.solve_attempt(
                     problem.chain, Rt, pt, problem.w, problem.rows, problem.kind, q_start,
                     robot.lower, robot.upper, robot.limited, problem.jacobian,
                     problem.step_rule, problem.limit_rule, s.max_iterations,
-                    s.jacobian_refresh, problem.params, hG, hS, steps.CASE1_THEN_POLISH,
+                    s.jacobian_refresh, problem.params, hG2, hS2, steps.CASE1_THEN_POLISH,
                     problem.zw, q_seed, robot.mid, robot.max_velocity,
                     robot.max_acceleration, polish, deadline)
                 iterations += retry[2]
                 if retry[1] == steps.CONVERGED or retry[3] < G:
                     q, outcome, it, G, angle, perr, _ = retry
+                    hG, hS = hG2, hS2
             if outcome == steps.CONVERGED and problem.tolerances is not None \
                     and not _within_axis_tolerances(robot, q, T, problem.tolerances,
                                                     problem.counted):

@@ -459,3 +459,40 @@ def test_unknown_objective_names_are_refused(robots):
     for bad in ("M4", {"M1": -1.0}, {"speed": 1.0}, {}, 3):
         with pytest.raises(InvalidOptionError, match="objective"):
             solve(robots["panda"], T, objective=bad)
+
+
+# -- the deadline inside the kernels ------------------------------------------------------
+
+def test_compiled_clock_is_perf_counter():
+    """The kernels compare deadlines from time.perf_counter() with clock.monotonic()."""
+    import time
+
+    from ros2_residual_ik.clock import monotonic
+    for _ in range(100):
+        a = time.perf_counter()
+        b = monotonic()
+        c = time.perf_counter()
+        assert a <= b <= c
+
+
+@pytest.mark.parametrize("case2", [0, 1])
+def test_attempt_stops_at_a_past_deadline(robots, case2):
+    """An attempt whose deadline has passed stops before its first step (outcome
+    DEADLINE), and the solve reports a timeout with the best effort within the limits."""
+    from ros2_residual_ik import Solver, steps
+    robot = robots["panda"]
+    solver = Solver(robot, objective="M3" if case2 else None)
+    p = solver._problem
+    T = random_targets(robot, 1, seed=21)[0]
+    Rt, pt = np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])
+    out = steps.solve_attempt(p.chain, Rt, pt, p.w, p.rows, p.kind, robot.mid.copy(),
+                              robot.lower, robot.upper, robot.limited, p.jacobian,
+                              p.step_rule, p.limit_rule, 100, 10, p.params, np.empty(0),
+                              np.empty(0, dtype=np.int64), case2, p.zw, robot.mid,
+                              robot.mid, robot.max_velocity, robot.max_acceleration, 8, 0.0)
+    assert out[1] == steps.DEADLINE and out[2] == 0
+    far = T.copy()
+    far[:3, 3] *= 3.0
+    res = solver.solve(far)
+    assert not res.success and res.status.value == "timeout"
+    assert_within_limits(robot, res.q)

@@ -165,7 +165,8 @@ def test_case2_objective_ends_lower_than_pseudoinverse(robots, objective):
 
 
 def test_case2_on_a_robot_with_two_redundant_joints():
-    """n - 6 = 2: the feasible domain of dA is a polytope, optimised with SLSQP."""
+    """n - 6 = 2: the feasible domain of dA is a polygon; the compiled minimiser (Hildreth's
+    QP for M3) keeps Z below the generalized inverse's."""
     a = [0.0, 0.5, 0.4, 0.3, 0.0, 0.0, 0.0, 0.0]
     params = {"joint_names": [f"j{i}" for i in range(8)], "dh_a": a,
               "dh_alpha": [-np.pi / 2, 0, 0, 0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0],
