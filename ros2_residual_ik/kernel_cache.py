@@ -16,25 +16,26 @@ KERNEL_MODULES = ("clock", "kinematics", "objectives", "redundancy", "residuals"
 _STAMP = "kernel-sources.sha256"
 
 
-def _cache_dir(package_dir: Path) -> Path:
-    custom = os.environ.get("NUMBA_CACHE_DIR")
-    if custom:
-        # numba mirrors the source tree below NUMBA_CACHE_DIR
-        return Path(custom) / package_dir.resolve().relative_to(
-            package_dir.resolve().anchor)
-    return package_dir / "__pycache__"
+def cache_dir_of(dispatcher) -> Path | None:
+    """Where numba caches ``dispatcher``'s compiled code (__pycache__ beside the source,
+    or below NUMBA_CACHE_DIR); None when it cannot tell."""
+    path = getattr(getattr(dispatcher, "_cache", None), "_cache_path", None)
+    return Path(path) if path else None
 
 
-def check(package_dir: Path | None = None) -> None:
-    """Remove stale kernel caches (see the module docstring); never raises."""
+def check(cache: Path | None, package_dir: Path | None = None) -> None:
+    """Remove stale kernel caches from ``cache`` (see the module docstring); never
+    raises. ``package_dir`` holds the sources (default: this package)."""
+    if cache is None:
+        return
     try:
+        cache = Path(cache)
         package_dir = Path(__file__).resolve().parent if package_dir is None \
             else Path(package_dir)
         digest = hashlib.sha256()
         for name in KERNEL_MODULES:
             digest.update((package_dir / f"{name}.py").read_bytes())
         stamp = digest.hexdigest()
-        cache = _cache_dir(package_dir)
         marker = cache / _STAMP
         if marker.is_file() and marker.read_text().strip() == stamp:
             return

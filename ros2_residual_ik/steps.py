@@ -17,7 +17,7 @@ from .redundancy import partitioned_correction
 from .residuals import EULER, ROTVEC, residual_into, rotation_vector
 
 # before any kernel loads from numba's cache: drop caches older than their callees' sources
-kernel_cache.check()
+kernel_cache.check(kernel_cache.cache_dir_of(fk_into))
 
 # step rules
 TRUST_REGION = 0
