@@ -440,6 +440,10 @@ class Solver:
         polish = POLISH_ROUNDS if problem.partitioned else 0
         case2 = steps.CASE2 if problem.partitioned else steps.NO_CASE2
         while True:
+            if problem.partitioned and restarts > 0:
+                # restarts (beyond the paper) run Case 1 steps, 5-10x cheaper than Case 2's
+                # per iteration, and polish a solution with Case 2 self-motion steps
+                case2 = steps.CASE1_THEN_POLISH
             hG = np.full(hist_n, np.nan) if hist_n else _HIST_EMPTY
             hS = np.full(hist_n, -1, dtype=np.int64) if hist_n else _HIST_EMPTY_I
             q, outcome, it, G, angle, perr, _ = steps.solve_attempt(

@@ -514,6 +514,10 @@ def converged(G, angle, perr, r, params):
 
 
 STALL_WINDOW = 8
+# Case 2 polishing: a round that lowers Z by less than POLISH_GAIN (relative), or does not
+# converge again, halves the next self-motion step; after POLISH_HALVINGS of those it stops
+POLISH_GAIN = 1e-6
+POLISH_HALVINGS = 2
 
 
 @njit(cache=True)
@@ -584,29 +588,120 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
     q_best = q0.copy()
     G_best, angle_best, perr_best, Z_best = 0.0, 0.0, 0.0, np.inf
     rounds = 0
+    halvings = 0
     outcome = MAX_ITERATIONS
     k = 0
     while k < max_iter:
         if k < hist_G.shape[0]:
             hist_G[k] = G
+        polish_now = False
         if converged(G, angle, perr, r, params):
             if case2 == NO_CASE2:
                 return q, CONVERGED, k, G, angle, perr, np.nan
             Z = objective_value(zw, q, q_ref, mid, vmax, amax, chain, Jz)
-            if have_best and Z >= Z_best - 1e-12 * (1.0 + abs(Z_best)):
+            improved = not have_best or Z < Z_best - POLISH_GAIN * (1.0 + abs(Z_best))
+            if not have_best or Z < Z_best:
+                have_best = True
+                q_best[:] = q
+                G_best, angle_best, perr_best, Z_best = G, angle, perr, Z
+            if not improved:
+                halvings += 1
+            polish_now = True
+        else:
+            if monotonic() > deadline:
+                outcome = DEADLINE
                 break
-            have_best = True
-            q_best[:] = q
-            G_best, angle_best, perr_best, Z_best = G, angle, perr, Z
-            if rounds >= polish:
+            failed = False
+            if stalled(k, G, G_window):
+                failed = True
+            else:
+                if k % STALL_WINDOW == 0:
+                    G_window = G
+                g = jt_r(J, r)
+                g_norm = 2.0 * np.sqrt(np.sum(g * g))  # |g| of eq. 33
+                failed = local_minimum(G, g_norm, xi)
+            if not failed:
+                if step_rule == LEVENBERG_MARQUARDT:
+                    ok, Gn, angn, pn, nu = lm_step(chain, q, r, J, G, nu, Rt, pt, w, kind,
+                                                   lower, upper, limited, limit_rule, params,
+                                                   qn, rn, Jn, trial_jacobian)
+                    step_type = STEP_LM
+                else:
+                    if step_rule == TRUST_REGION and delta < 0.0:
+                        delta = initial_radius(J, g, params)
+                    ok = False
+                    Ja = J
+                    if case2 == CASE2 or (case2 == CASE1_THEN_POLISH and have_best):
+                        # the self-motion within the trust radius (partitioned_correction)
+                        radius = delta if step_rule == TRUST_REGION else box
+                        ok, d_nr = partitioned_correction(J, r, rows, q, q_ref, lower, upper,
+                                                          limited, radius, zw, mid, vmax,
+                                                          amax, chain)
+                    if not ok:
+                        d_nr, Ja = bounded_correction(J, r, rows, q, lower, upper, limited)
+                    if step_rule == TRUST_REGION:
+                        ok, Gn, angn, pn, delta, step_type = trust_region_step(
+                            chain, q, d_nr, r, Ja, G, delta, Rt, pt, w, kind, lower, upper,
+                            limited, limit_rule, params, qn, rn, Jn, trial_jacobian)
+                    else:
+                        ok, Gn, angn, pn, step_type = line_search_step(
+                            chain, q, d_nr, G, Rt, pt, w, kind, lower, upper, limited,
+                            limit_rule, params, qn, rn, Jn, trial_jacobian)
+                if k < hist_step.shape[0]:
+                    hist_step[k] = step_type
+                if not ok:
+                    if jacobian == BROYDEN and not fresh:
+                        # the approximation may be what failed: retry with the true one
+                        G, angle, perr = evaluate(chain, q, Rt, pt, w, kind, r, J, True)
+                        fresh = True
+                        n_steps = 0
+                        k += 1
+                        continue
+                    k += 1
+                    failed = True
+            if failed:
+                if not have_best:
+                    outcome = LOCAL_MINIMUM
+                    break
+                # a polishing round that did not converge again: back to the best point,
+                # with a shorter self-motion step
+                halvings += 1
+                polish_now = True
+            else:
+                # accept q^(k+1) (eq. 9) and update the Jacobian for the next iteration
+                if jacobian == BROYDEN and (refresh <= 0 or (k + 1) % refresh != 0):
+                    s = qn - q
+                    y = rn - r
+                    n_steps = broyden_update(J, s, y, steps, n_steps)
+                    G, angle, perr = Gn, angn, pn
+                    fresh = False
+                elif trial_jacobian:
+                    # the accepted trial point's analytic Jacobian was computed with it
+                    G, angle, perr = Gn, angn, pn
+                    J[:, :] = Jn
+                else:
+                    G, angle, perr = fresh_jacobian(chain, qn, Rt, pt, w, kind, rn, J,
+                                                    jacobian, params)
+                    fresh = True
+                    n_steps = 0
+                q[:] = qn
+                r[:] = rn
+                k += 1
+        if polish_now:
+            # a self-motion step from the best converged point: the Case 2 correction
+            # there (r ~ 0), taken whole, or halved after each round that did not help
+            if rounds >= polish or halvings > POLISH_HALVINGS:
                 break
+            if not np.array_equal(q, q_best):
+                q[:] = q_best
+                G, angle, perr = fresh_jacobian(chain, q, Rt, pt, w, kind, r, J, jacobian,
+                                                params)
             rounds += 1
-            # a self-motion step: the Case 2 correction at the converged point, whole
             ok, d = partitioned_correction(J, r, rows, q, q_ref, lower, upper, limited, box,
                                            zw, mid, vmax, amax, chain)
             if not ok:
                 break
-            d = d * limit_fraction(q, d, lower, upper, limited)
+            d = d * (0.5 ** halvings) * limit_fraction(q, d, lower, upper, limited)
             if np.sqrt(np.sum(d * d)) <= 1e-9:
                 break
             apply_step(q, d, lower, upper, limited, CLAMP, qn)
@@ -618,78 +713,6 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
             delta = -1.0
             G_window = G
             k += 1
-            continue
-        if monotonic() > deadline:
-            outcome = DEADLINE
-            break
-        if stalled(k, G, G_window):
-            outcome = LOCAL_MINIMUM
-            break
-        if k % STALL_WINDOW == 0:
-            G_window = G
-        g = jt_r(J, r)
-        g_norm = 2.0 * np.sqrt(np.sum(g * g))  # |g| of eq. 33
-        if local_minimum(G, g_norm, xi):
-            outcome = LOCAL_MINIMUM
-            break
-        if step_rule == LEVENBERG_MARQUARDT:
-            ok, Gn, angn, pn, nu = lm_step(chain, q, r, J, G, nu, Rt, pt, w, kind, lower,
-                                           upper, limited, limit_rule, params, qn, rn, Jn,
-                                           trial_jacobian)
-            step_type = STEP_LM
-        else:
-            if step_rule == TRUST_REGION and delta < 0.0:
-                delta = initial_radius(J, g, params)
-            ok = False
-            Ja = J
-            if case2 == CASE2 or (case2 == CASE1_THEN_POLISH and have_best):
-                # the self-motion within the trust radius (redundancy.partitioned_correction)
-                radius = delta if step_rule == TRUST_REGION else box
-                ok, d_nr = partitioned_correction(J, r, rows, q, q_ref, lower, upper,
-                                                  limited, radius, zw, mid, vmax, amax,
-                                                  chain)
-            if not ok:
-                d_nr, Ja = bounded_correction(J, r, rows, q, lower, upper, limited)
-            if step_rule == TRUST_REGION:
-                ok, Gn, angn, pn, delta, step_type = trust_region_step(
-                    chain, q, d_nr, r, Ja, G, delta, Rt, pt, w, kind, lower, upper, limited,
-                    limit_rule, params, qn, rn, Jn, trial_jacobian)
-            else:
-                ok, Gn, angn, pn, step_type = line_search_step(
-                    chain, q, d_nr, G, Rt, pt, w, kind, lower, upper, limited, limit_rule,
-                    params, qn, rn, Jn, trial_jacobian)
-        if k < hist_step.shape[0]:
-            hist_step[k] = step_type
-        if not ok:
-            if jacobian == BROYDEN and not fresh:
-                # the approximation may be what failed: retry with the true Jacobian
-                G, angle, perr = evaluate(chain, q, Rt, pt, w, kind, r, J, True)
-                fresh = True
-                n_steps = 0
-                k += 1
-                continue
-            k += 1
-            outcome = LOCAL_MINIMUM
-            break
-        # accept q^(k+1) (eq. 9) and update the Jacobian for the next iteration (Step 1)
-        if jacobian == BROYDEN and (refresh <= 0 or (k + 1) % refresh != 0):
-            s = qn - q
-            y = rn - r
-            n_steps = broyden_update(J, s, y, steps, n_steps)
-            G, angle, perr = Gn, angn, pn
-            fresh = False
-        elif trial_jacobian:
-            # the accepted trial point's analytic Jacobian was computed with it
-            G, angle, perr = Gn, angn, pn
-            J[:, :] = Jn
-        else:
-            G, angle, perr = fresh_jacobian(chain, qn, Rt, pt, w, kind, rn, J, jacobian,
-                                            params)
-            fresh = True
-            n_steps = 0
-        q[:] = qn
-        r[:] = rn
-        k += 1
     if have_best:
         return q_best, CONVERGED, k, G_best, angle_best, perr_best, Z_best
     if outcome == MAX_ITERATIONS and converged(G, angle, perr, r, params):
