@@ -61,6 +61,7 @@ BUDGET = 0.005
 TOLERANCE = 1e-5
 DEADLINE_SLACK = 0.0003     # the target: elapsed <= timeout + 0.3 ms at p99
 UNREACHABLE_SCALE = 3.0
+DESCHEDULED = 0.0001        # a solve whose wall time exceeds its CPU time by this was preempted
 
 
 def manipulability(robot, q):
@@ -122,16 +123,20 @@ class TracIK:
 
 def timed(solver, robot, target, seed):
     prepared = solver.prepare(target)
+    c0 = time.thread_time()
     t0 = time.perf_counter()
     try:
         q, claimed, restarts = solver.solve(prepared, seed)
     except Exception as exc:  # a solver raising is a failed sample, recorded as such
         elapsed = time.perf_counter() - t0
-        return {"time": elapsed, "ok": False, "q": None, "claimed": False,
-                "restarts": None, "error": f"{type(exc).__name__}: {exc}"}
+        return {"time": elapsed, "cpu": time.thread_time() - c0, "ok": False, "q": None,
+                "claimed": False, "restarts": None, "error": f"{type(exc).__name__}: {exc}"}
     elapsed = time.perf_counter() - t0
+    cpu = time.thread_time() - c0
     check = check_solution(robot, target, q, TOLERANCE, TOLERANCE)
-    return {"time": elapsed, "ok": bool(check.ok), "in_time": elapsed <= BUDGET,
+    # cpu: this thread's CPU time; elapsed - cpu is the time it was descheduled (the
+    # machine is shared), which no deadline inside the solver can give back
+    return {"time": elapsed, "cpu": cpu, "ok": bool(check.ok), "in_time": elapsed <= BUDGET,
             "q": None if q is None else np.asarray(q, dtype=float), "claimed": claimed,
             "restarts": restarts}
 
@@ -250,12 +255,19 @@ def part_deadline(robot, targets, log):
     out = {}
     for s in solvers:
         t = np.array([r["time"] for r in recs[s.label]])
+        cpu = np.array([r["cpu"] for r in recs[s.label]])
+        kept = t[t - cpu < DESCHEDULED]
         out[s.label] = {"n": len(t), "unreachable": len(far),
                         "median_ms": float(np.median(t) * 1e3),
                         "p99_ms": float(np.percentile(t, 99) * 1e3),
                         "max_ms": float(t.max() * 1e3),
                         "p99_over_budget_ms": float((np.percentile(t, 99) - BUDGET) * 1e3),
-                        "over_budget_plus_slack": int(np.sum(t > BUDGET + DEADLINE_SLACK))}
+                        "over_budget_plus_slack": int(np.sum(t > BUDGET + DEADLINE_SLACK)),
+                        "descheduled": int(np.sum(t - cpu >= DESCHEDULED)),
+                        "p99_ms_not_descheduled": float(np.percentile(kept, 99) * 1e3)
+                        if len(kept) else float("nan"),
+                        "max_ms_not_descheduled": float(kept.max() * 1e3)
+                        if len(kept) else float("nan")}
     return out
 
 
@@ -484,13 +496,18 @@ def markdown(results):
         lines.append("")
     if any("deadline" in r for r in robots.values()):
         lines += ["### The deadline in every mode (reachable targets plus 10 % unreachable)",
-                  "", "| robot | configuration | median ms | p99 ms | max ms | p99 - budget "
-                  "ms | over budget + 0.3 ms |", "|---|---|---:|---:|---:|---:|---:|"]
+                  "", "Descheduled: wall time above the thread's CPU time by >= 0.1 ms (the "
+                  "process was preempted).", "",
+                  "| robot | configuration | median ms | p99 ms | max ms | p99 - budget "
+                  "ms | over budget + 0.3 ms | descheduled | p99 / max ms, not descheduled |",
+                  "|---|---|---:|---:|---:|---:|---:|---:|---|"]
         for name, r in robots.items():
             for label, e in r.get("deadline", {}).items():
                 lines.append(f"| {name} | {label} | {e['median_ms']:.3f} | {e['p99_ms']:.3f} "
                              f"| {e['max_ms']:.3f} | {e['p99_over_budget_ms']:+.3f} | "
-                             f"{e['over_budget_plus_slack']} / {e['n']} |")
+                             f"{e['over_budget_plus_slack']} / {e['n']} | "
+                             f"{e['descheduled']} | {e['p99_ms_not_descheduled']:.3f} / "
+                             f"{e['max_ms_not_descheduled']:.3f} |")
         lines.append("")
     return "\n".join(lines)
 

@@ -49,7 +49,9 @@ STEP_GRADIENT = 1
 STEP_DOGLEG = 2
 STEP_LM = 3
 STEP_LAMBDA = 4
-STEP_NAMES = ("newton", "gradient", "dogleg", "levenberg_marquardt", "line_search")
+STEP_SELF_MOTION = 5     # Case 2 polishing: a self-motion step from a converged point
+STEP_NAMES = ("newton", "gradient", "dogleg", "levenberg_marquardt", "line_search",
+              "self_motion")
 
 # float parameters, in this order, of ``params``; P_AXES is 1 when the six per-axis
 # bounds P_AXIS_TOL..P_AXIS_TOL+5 on |r_i| replace the norm tolerances
@@ -712,6 +714,8 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
             n_steps = 0
             delta = -1.0
             G_window = G
+            if k < hist_step.shape[0]:
+                hist_step[k] = STEP_SELF_MOTION
             k += 1
     if have_best:
         return q_best, CONVERGED, k, G_best, angle_best, perr_best, Z_best
