@@ -18,6 +18,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <!-- Ruckig's Python bindings come from PyPI (pip install ruckig) -->
+  <exec_depend>python3-ruckig-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

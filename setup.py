@@ -15,7 +15,7 @@ setup(
         (f"share/{package_name}/config/urdf", glob("config/urdf/*.urdf")),
         (f"share/{package_name}/launch", glob("launch/*.py")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "numba"],
+    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "numba", "ruckig"],
     zip_safe=True,
     maintainer="ros2_residual_ik maintainers",
     maintainer_email="maintainers@residual-ik.org",
@@ -28,6 +28,7 @@ setup(
         "console_scripts": [
             "residual-ik = ros2_residual_ik.cli:main",
             "residual_ik_node = ros2_residual_ik.ros.node:main",
+            "residual_ik_mock_controller = ros2_residual_ik.ros.mock_controller:main",
         ],
     },
 )

@@ -31,6 +31,8 @@ residual_ik:
     upper_limits: [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]
     max_velocity: [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]
     max_acceleration: [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
+    # Franka's "Robot and interface specifications", next to the limits above [rad/s^3].
+    max_jerk: [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]
     solver:
       tolerance: 1.0e-5
       timeout: 0.005

@@ -138,7 +138,7 @@ def robot_from_parameters(params: dict, base_dir: str = ".") -> Robot:
         # Arrays given in the file override the URDF's values.
         for key, attr in (("lower_limits", "lower"), ("upper_limits", "upper"),
                           ("max_velocity", "max_velocity"),
-                          ("max_acceleration", "max_acceleration")):
+                          ("max_acceleration", "max_acceleration"), ("max_jerk", "max_jerk")):
             if key in params:
                 values = _array(params, key, n)
                 for j, v in zip(joints, values):
@@ -165,8 +165,9 @@ def robot_from_parameters(params: dict, base_dir: str = ".") -> Robot:
         upper = _array(params, "upper_limits", n)
         vel = _array(params, "max_velocity", n)
         acc = _array(params, "max_acceleration", n)
+        jerk = _array(params, "max_jerk", n) if "max_jerk" in params else [None] * n
         joints = [Joint(str(names[i]), str(types[i]), origins[i], np.array([0.0, 0.0, 1.0]),
-                        lower[i], upper[i], vel[i], acc[i]) for i in range(n)]
+                        lower[i], upper[i], vel[i], acc[i], jerk[i]) for i in range(n)]
     if joints:
         joints[0].origin = _transform(params, "base") @ joints[0].origin
     tip = tip @ _transform(params, "tool")

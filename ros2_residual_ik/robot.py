@@ -8,6 +8,9 @@ from . import kinematics
 from .errors import ConfigError, EmptyChainError, InvalidSeedError
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic")
+# A joint without a published jerk limit gets max_jerk = this x max_acceleration [1/s]:
+# its acceleration ramps to the limit in 50 ms.
+JERK_PER_ACCELERATION = 20.0
 
 
 def wrap_angle(x):
@@ -79,10 +82,11 @@ class Joint:
     upper: float = np.pi
     max_velocity: float = 1.0
     max_acceleration: float = 1.0
+    max_jerk: Optional[float] = None   # None: JERK_PER_ACCELERATION * max_acceleration
 
 
 class Robot:
-    """A serial chain with joint limits, velocity and acceleration limits.
+    """A serial chain with joint limits, velocity, acceleration and jerk limits.
 
     ``tip`` is the fixed transform from the last joint's moving frame to the tip frame.
     """
@@ -110,6 +114,7 @@ class Robot:
         self.upper = np.empty(n)
         self.max_velocity = np.empty(n)
         self.max_acceleration = np.empty(n)
+        self.max_jerk = np.empty(n)
         for i, j in enumerate(joints):
             if j.type not in JOINT_TYPES:
                 raise ConfigError(f"joint {j.name!r} has type {j.type!r}; expected one of "
@@ -136,6 +141,11 @@ class Robot:
             self.lower[i], self.upper[i] = lo, hi
             self.max_velocity[i] = j.max_velocity
             self.max_acceleration[i] = j.max_acceleration
+            jerk = JERK_PER_ACCELERATION * j.max_acceleration if j.max_jerk is None \
+                else j.max_jerk
+            if not (np.isfinite(jerk) and jerk > 0):
+                raise ConfigError(f"joint {j.name!r}: max jerk must be positive", "max_jerk")
+            self.max_jerk[i] = jerk
         self.tip = np.eye(4) if tip is None else np.asarray(tip, dtype=float)
         if self.tip.shape != (4, 4) or not np.all(np.isfinite(self.tip)):
             raise ConfigError("the tip transform must be a finite 4x4 matrix", "tip")

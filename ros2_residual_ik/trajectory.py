@@ -1,26 +1,103 @@
-"""Joint trajectories for the node: synchronised rest-to-rest profiles, timing along a
-joint-space path, and straight-line Cartesian interpolation. numpy only, no ROS.
+"""Joint trajectories: jerk-limited, time-optimal motion from any state (Ruckig), timing
+along a joint-space path, and straight-line Cartesian interpolation. No ROS.
 
-Conventions: a sampled trajectory starts at t = 0 (the start state, at rest) and ends at
-t = duration exactly, on the goal, at rest. Accelerations at a sample that falls on a
-switching instant take the value of the phase that follows it, except at the very end,
-where the deceleration of the last phase is reported (a spline through the samples then
-reproduces the parabolic phases).
+A ``Trajectory`` is a list of knots, each with positions, velocities and accelerations.
+Between two knots it is the quintic through their (p, v, a), the spline that
+joint_trajectory_controller fits through such points. Ruckig's profiles are cubic between
+their phase boundaries, and a quintic through two points of a cubic is that cubic, so a
+trajectory with knots at the phase boundaries carries a Ruckig profile exactly.
 """
+from __future__ import annotations
+
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
+from ruckig import ControlInterface, InputParameter, Result, Ruckig
+from scipy.interpolate import CubicSpline
+from ruckig import Trajectory as RuckigTrajectory
 
-from .motion import motion_time
 from .transforms import matrix_to_quaternion, quaternion_to_matrix
 
 _EPS = 1e-12
+KNOT_MERGE = 1e-6   # [s] phase boundaries closer than this are one knot
+# [s] longest segment between knots: a phase boundary moved onto a whole nanosecond
+# bends the quintic across its segment by ~ jerk step x 0.5 ns x length^2 / 100.
+MAX_SEGMENT = 0.05
+# A path is timed with this share of the acceleration and jerk limits: the controller's
+# quintics between its samples are not in the bound.
+PATH_MARGIN = 0.9
+
+
+def on_nanoseconds(t):
+    """Times rounded to whole nanoseconds. A JointTrajectory carries time_from_start in
+    nanoseconds, so knots are placed there exactly: a state evaluated 0.5 ns off its
+    stamped time would bend a microsecond-long segment of the controller's quintic."""
+    return np.round(np.asarray(t, dtype=float) * 1e9) / 1e9
+
+
+class TrajectoryError(ValueError):
+    """Limits or states a motion cannot be computed from."""
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """Per-joint bounds on |velocity|, |acceleration| and |jerk|."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+
+    @classmethod
+    def of(cls, n: int, velocity, acceleration, jerk) -> "MotionLimits":
+        arrays = []
+        for name, value in (("velocity", velocity), ("acceleration", acceleration),
+                            ("jerk", jerk)):
+            a = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+            if not (np.all(np.isfinite(a)) and np.all(a > 0)):
+                raise TrajectoryError(f"max {name} must be finite and positive, got "
+                                      f"{a.tolist()}")
+            arrays.append(a)
+        return cls(*arrays)
+
+
+@dataclass(frozen=True)
+class MotionState:
+    """Joint positions, velocities and accelerations at one instant."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    @classmethod
+    def at_rest(cls, q) -> "MotionState":
+        q = np.array(q, dtype=float).reshape(-1)
+        return cls(q, np.zeros_like(q), np.zeros_like(q))
+
+    @property
+    def is_at_rest(self) -> bool:
+        return not (np.any(self.velocity) or np.any(self.acceleration))
+
+
+def quintic(h, p0, v0, a0, p1, v1, a1, tau):
+    """(p, v, a) at ``tau`` in [0, h] of the quintic through (p0, v0, a0) at 0 and
+    (p1, v1, a1) at h, vectorised over joints: joint_trajectory_controller's spline."""
+    x = p1 - p0 - v0 * h - 0.5 * a0 * h * h     # what the quintic terms must add at h
+    y = v1 - v0 - a0 * h
+    z = a1 - a0
+    c3 = (10 * x - 4 * y * h + 0.5 * z * h * h) / h ** 3
+    c4 = (-15 * x + 7 * y * h - z * h * h) / h ** 4
+    c5 = (6 * x - 3 * y * h + 0.5 * z * h * h) / h ** 5
+    p = p0 + tau * (v0 + tau * (0.5 * a0 + tau * (c3 + tau * (c4 + tau * c5))))
+    v = v0 + tau * (a0 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
+    a = a0 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
+    return p, v, a
 
 
 @dataclass
 class Trajectory:
-    """A sampled joint trajectory: ``times`` (K,), ``positions``, ``velocities`` and
-    ``accelerations`` (K, n)."""
+    """Knots ``times`` (K,) from 0, ``positions``, ``velocities`` and ``accelerations``
+    (K, n); a quintic between consecutive knots."""
 
     times: np.ndarray
     positions: np.ndarray
@@ -28,155 +105,245 @@ class Trajectory:
     accelerations: np.ndarray
 
     @property
-    def duration(self):
+    def duration(self) -> float:
         return float(self.times[-1])
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.times)
 
+    def at(self, t: float) -> MotionState:
+        """The state at ``t`` (the first knot before 0, the last after the end)."""
+        times = self.times
+        if t <= times[0] or t >= times[-1]:
+            k = 0 if t <= times[0] else -1
+            return MotionState(self.positions[k].copy(), self.velocities[k].copy(),
+                               self.accelerations[k].copy())
+        k = int(np.searchsorted(times, t, side="right")) - 1
+        h = times[k + 1] - times[k]
+        p, v, a = quintic(h, self.positions[k], self.velocities[k], self.accelerations[k],
+                          self.positions[k + 1], self.velocities[k + 1],
+                          self.accelerations[k + 1], t - times[k])
+        return MotionState(p, v, a)
 
-def _check_limits(max_velocity, max_acceleration, n):
-    v = np.broadcast_to(np.asarray(max_velocity, dtype=float), (n,)).copy()
-    a = np.broadcast_to(np.asarray(max_acceleration, dtype=float), (n,)).copy()
-    if not (np.all(np.isfinite(v)) and np.all(v > 0)):
-        raise ValueError(f"max_velocity must be finite and positive, got {v.tolist()}")
-    if not (np.all(np.isfinite(a)) and np.all(a > 0)):
-        raise ValueError(f"max_acceleration must be finite and positive, got {a.tolist()}")
-    return v, a
+    def window(self, t0: float, t1: float) -> "Trajectory":
+        """The part from ``t0`` to ``t1`` (the knots inside, exact states at both ends),
+        with time starting at 0."""
+        inside = np.flatnonzero((self.times > t0 + KNOT_MERGE)
+                                & (self.times < t1 - KNOT_MERGE))
+        times = [t0] + [float(self.times[k]) for k in inside]
+        if t1 > t0 + KNOT_MERGE:
+            times.append(t1)
+        return _from_states(on_nanoseconds(np.array(times) - t0),
+                            [self.at(t) for t in times])
+
+    def then(self, other: "Trajectory") -> "Trajectory":
+        """This trajectory followed by ``other``, whose first knot is this one's last."""
+        return Trajectory(on_nanoseconds(np.concatenate([self.times,
+                                                         self.duration + other.times[1:]])),
+                          np.vstack([self.positions, other.positions[1:]]),
+                          np.vstack([self.velocities, other.velocities[1:]]),
+                          np.vstack([self.accelerations, other.accelerations[1:]]))
+
+    def sampled(self, period: float) -> "Trajectory":
+        """The same motion with knots every ``period`` (and at the end)."""
+        t = sample_times(self.duration, period)
+        return _from_states(t, [self.at(float(x)) for x in t])
 
 
-def sample_times(duration, sample_period):
+def _from_states(times, states) -> Trajectory:
+    return Trajectory(np.asarray(times, dtype=float),
+                      np.array([s.position for s in states]),
+                      np.array([s.velocity for s in states]),
+                      np.array([s.acceleration for s in states]))
+
+
+def _still(q) -> Trajectory:
+    q = np.asarray(q, dtype=float).reshape(1, -1)
+    return Trajectory(np.zeros(1), q.copy(), np.zeros_like(q), np.zeros_like(q))
+
+
+def sample_times(duration: float, sample_period: float) -> np.ndarray:
     """0, dt, 2 dt, ... and ``duration`` itself, strictly increasing. A regular sample
     closer than dt/1000 to the end is left out so the last interval never degenerates;
     that interval is then at most 1.001 dt."""
     if not (np.isfinite(sample_period) and sample_period > 0):
-        raise ValueError(f"sample_period must be positive, got {sample_period}")
+        raise TrajectoryError(f"sample_period must be positive, got {sample_period}")
     if duration <= 0:
         return np.zeros(1)
     k = int(np.floor(duration / sample_period))
-    t = np.arange(k + 1) * sample_period
+    t = on_nanoseconds(np.arange(k + 1) * sample_period)
     t = t[(t < duration - 1e-3 * sample_period) | (t == 0.0)]
     return np.append(t, duration)
 
 
-def _trapezoid(t, distance, duration, accel):
-    """Rest-to-rest motion over ``distance`` >= 0 in exactly ``duration`` with acceleration
-    ``accel`` in the ramps (the cruise speed is lowered to fit). Vectorised over joints:
-    ``t`` (K,), the others (n,). Returns s, s_dot, s_ddot of shape (K, n)."""
-    T = duration
-    a = accel
-    # Cruise speed v from distance = v (T - v / a); the smaller root.
-    disc = np.maximum(a * a * T * T - 4.0 * a * distance, 0.0)
-    v = 0.5 * (a * T - np.sqrt(disc))
-    ta = np.where(a > 0, v / np.where(a > 0, a, 1.0), 0.0)
-    t = np.asarray(t, dtype=float)[:, None]
-    ramp_up = t < ta
-    ramp_down = t > T - ta
-    s = np.where(ramp_up, 0.5 * a * t * t,
-                 np.where(ramp_down, distance - 0.5 * a * (T - t) ** 2,
-                          0.5 * a * ta * ta + v * (t - ta)))
-    sd = np.where(ramp_up, a * t, np.where(ramp_down, a * (T - t), v))
-    sdd = np.where(ramp_up, a, np.where(ramp_down, -a, 0.0))
-    moving = distance > 0
-    s = np.where(moving, s, 0.0)
-    sd = np.where(moving, sd, 0.0)
-    sdd = np.where(moving, sdd, 0.0)
-    # The last sample: exactly on the goal, at rest, still decelerating.
-    if t.shape[0] and np.all(t[-1, 0] >= T):
-        s[-1] = distance
-        sd[-1] = 0.0
-        sdd[-1] = np.where(moving, -a, 0.0)
-    return s, sd, sdd
+def _ruckig(start: MotionState, limits: MotionLimits, goal=None,
+            minimum_duration: Optional[float] = None) -> RuckigTrajectory:
+    """Ruckig's time-optimal, jerk-limited, synchronised motion from ``start`` to ``goal``
+    at rest (``goal`` None: to rest wherever the stop ends, Ruckig's velocity interface)."""
+    n = start.position.size
+    inp = InputParameter(n)
+    inp.current_position = start.position.tolist()
+    inp.current_velocity = start.velocity.tolist()
+    inp.current_acceleration = start.acceleration.tolist()
+    if goal is None:
+        inp.control_interface = ControlInterface.Velocity
+        inp.target_position = start.position.tolist()
+    else:
+        inp.target_position = np.asarray(goal, dtype=float).tolist()
+    inp.target_velocity = [0.0] * n
+    inp.target_acceleration = [0.0] * n
+    inp.max_velocity = limits.velocity.tolist()
+    inp.max_acceleration = limits.acceleration.tolist()
+    inp.max_jerk = limits.jerk.tolist()
+    if minimum_duration:
+        inp.minimum_duration = float(minimum_duration)
+    out = RuckigTrajectory(n)
+    result = Ruckig(n).calculate(inp, out)
+    if result not in (Result.Working, Result.Finished):
+        raise TrajectoryError(f"Ruckig found no motion ({result.name}) from "
+                              f"{start.position.tolist()} to {goal}")
+    return out
 
 
-def synchronized_duration(q_start, q_goal, max_velocity, max_acceleration):
-    """Duration of the synchronised move: the slowest joint's rest-to-rest time."""
-    q0 = np.asarray(q_start, dtype=float).reshape(-1)
-    q1 = np.asarray(q_goal, dtype=float).reshape(-1)
-    v, a = _check_limits(max_velocity, max_acceleration, q0.size)
-    return float(np.max(motion_time(q1 - q0, v, a), initial=0.0))
+def _phase_boundaries(traj: RuckigTrajectory, n: int) -> np.ndarray:
+    """Every joint's phase boundaries (brake, the seven jerk phases, accel), merged."""
+    times = [0.0, traj.duration]
+    for d in range(n):
+        profile = traj.profiles[0][d]
+        t = 0.0
+        for part in (profile.brake.t if profile.brake.duration > 0 else [], profile.t,
+                     profile.accel.t if profile.accel.duration > 0 else []):
+            for dt in part:
+                t += dt
+                times.append(t)
+    end = float(on_nanoseconds(traj.duration))
+    times = np.clip(on_nanoseconds(np.sort(times)), 0.0, end)
+    keep = np.concatenate([[True], np.diff(times) > KNOT_MERGE])
+    times = times[keep]
+    if end - times[-1] > KNOT_MERGE:
+        times = np.append(times, end)
+    times[-1] = end
+    # split long segments evenly
+    parts = np.maximum(1, np.ceil(np.diff(times) / MAX_SEGMENT).astype(int))
+    if np.any(parts > 1):
+        times = np.concatenate([np.linspace(a, b, k, endpoint=False)
+                                for a, b, k in zip(times[:-1], times[1:], parts)] + [[end]])
+        times = on_nanoseconds(times)
+    return times
 
 
-def synchronized_profile(q_start, q_goal, max_velocity, max_acceleration,
-                         sample_period=0.01, duration=None):
-    """Rest-to-rest motion from ``q_start`` to ``q_goal`` in which every joint starts and
-    stops together.
-
-    The slowest joint's ``motion_time`` sets the duration (or ``duration`` if it is
-    longer). Each joint then follows a trapezoid (or triangle) at its own maximum
-    acceleration with its cruise speed lowered so that it arrives exactly at the common
-    end; its speed never exceeds its limit. Sampled at ``sample_period`` plus the end.
-    """
-    q0 = np.asarray(q_start, dtype=float).reshape(-1)
-    q1 = np.asarray(q_goal, dtype=float).reshape(-1)
-    if q0.shape != q1.shape:
-        raise ValueError(f"q_start has {q0.size} joints, q_goal {q1.size}")
-    if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(q1))):
-        raise ValueError("q_start and q_goal must be finite")
-    v, a = _check_limits(max_velocity, max_acceleration, q0.size)
-    delta = q1 - q0
-    T = float(np.max(motion_time(delta, v, a), initial=0.0))
-    if duration is not None:
-        T = max(T, float(duration))
-    t = sample_times(T, sample_period)
-    if T <= 0:
-        z = np.zeros((1, q0.size))
-        return Trajectory(t, q1[None, :].copy(), z, z.copy())
-    s, sd, sdd = _trapezoid(t, np.abs(delta), np.full(q0.size, T), a)
-    sign = np.sign(delta)
-    pos = q0 + sign * s
-    pos[-1] = q1
-    return Trajectory(t, pos, sign * sd, sign * sdd)
+def _knots(traj: RuckigTrajectory, times: np.ndarray) -> Trajectory:
+    states = [traj.at_time(float(t)) for t in times]
+    return Trajectory(np.asarray(times, dtype=float), np.array([s[0] for s in states]),
+                      np.array([s[1] for s in states]), np.array([s[2] for s in states]))
 
 
-def path_profile(waypoints, max_velocity, max_acceleration, sample_period=0.01):
-    """Timing along a joint-space path through ``waypoints`` (M, n), M >= 2, from rest to
-    rest without stopping at the inner waypoints.
+def joint_motion(start: MotionState, goal, limits: MotionLimits,
+                 minimum_duration: Optional[float] = None) -> Trajectory:
+    """Time-optimal, jerk-limited motion from ``start`` (any state) to ``goal`` at rest,
+    every joint synchronised to the same end, knots at the phase boundaries. It ends at
+    rest where Ruckig ends, within its float error (~1e-9) of ``goal``: moving the last
+    knot onto ``goal`` would bend a short last segment into a jerk spike."""
+    goal = np.asarray(goal, dtype=float).reshape(-1)
+    n = goal.size
+    if start.position.shape != goal.shape:
+        raise TrajectoryError(f"start has {start.position.size} joints, goal {n}")
+    if not (np.all(np.isfinite(start.position)) and np.all(np.isfinite(start.velocity))
+            and np.all(np.isfinite(start.acceleration)) and np.all(np.isfinite(goal))):
+        raise TrajectoryError("start and goal must be finite")
+    if start.is_at_rest and np.array_equal(start.position, goal):
+        return _still(goal)
+    traj = _ruckig(start, limits, goal, minimum_duration)
+    out = _knots(traj, _phase_boundaries(traj, n))
+    out.velocities[-1] = 0.0
+    out.accelerations[-1] = 0.0
+    return out
 
-    The path is the polyline through the waypoints, parameterised by s with segment
-    lengths L_k = max_i |dq_ik| / v_i, so |dq_i/ds| <= v_i everywhere and a path speed
-    s_dot <= 1 keeps every joint within its velocity limit. The path acceleration is
-    bounded by min over segments and joints of a_i L_k / |dq_ik|. s(t) is one
-    rest-to-rest trapezoid over the whole length. The direction changes at inner
-    waypoints are not part of the acceleration bound; they are small for the dense
-    waypoints of a straight Cartesian line.
+
+def brake_motion(start: MotionState, limits: MotionLimits) -> Trajectory:
+    """The shortest jerk-limited stop from ``start``, to rest wherever that is."""
+    if start.is_at_rest:
+        return _still(start.position)
+    traj = _ruckig(start, limits)
+    out = _knots(traj, _phase_boundaries(traj, start.position.size))
+    out.velocities[-1] = 0.0
+    out.accelerations[-1] = 0.0
+    return out
+
+
+def path_motion(waypoints, limits: MotionLimits, sample_period: float = 0.01) -> Trajectory:
+    """Timing along the joint-space path through ``waypoints`` (M, n), M >= 2, from rest
+    to rest without stopping at the inner waypoints.
+
+    The path q(s) is the C2 cubic spline through the waypoints, s their cumulative
+    largest joint step. The path speed, acceleration and jerk (ds/dt and its next two
+    derivatives) are bounded so that every joint keeps its limits by the chain rule,
+    with the spline's largest |q_s|, |q_ss| and |q_sss| over the path:
+      dq/dt = q_s s1,  d2q/dt2 = q_ss s1^2 + q_s s2,  d3q/dt3 = q_sss s1^3 + 3 q_ss s1 s2 + q_s s3.
+    s(t) is one Ruckig profile within those bounds. The knots are its phase boundaries,
+    the instants it passes the waypoints (where q_sss steps) and samples every
+    ``sample_period``; between knots the motion is smooth, so the controller's quintics
+    through the knots follow it closely.
     """
     W = np.asarray(waypoints, dtype=float)
     if W.ndim != 2 or W.shape[0] < 2:
-        raise ValueError("waypoints must be an (M, n) array with M >= 2")
+        raise TrajectoryError("waypoints must be an (M, n) array with M >= 2")
     if not np.all(np.isfinite(W)):
-        raise ValueError("waypoints must be finite")
-    n = W.shape[1]
-    v, a = _check_limits(max_velocity, max_acceleration, n)
+        raise TrajectoryError("waypoints must be finite")
     last = W[-1].copy()
-    dW = np.diff(W, axis=0)
-    L = np.max(np.abs(dW) / v, axis=1)
-    keep = L > _EPS
+    step = np.max(np.abs(np.diff(W, axis=0)), axis=1)
+    keep = step > _EPS
     if not np.any(keep):
-        z = np.zeros((1, n))
-        return Trajectory(np.zeros(1), W[-1][None, :].copy(), z, z.copy())
+        return _still(last)
     # Drop repeated waypoints: they carry no motion and would divide by zero.
     W = np.vstack([W[:1], W[1:][keep]])
-    dW = np.diff(W, axis=0)
-    L = L[keep]
-    slope = dW / L[:, None]                       # dq/ds on each segment, |.| <= v
-    with np.errstate(divide="ignore", over="ignore"):
-        acc_bound = np.where(np.abs(slope) > _EPS, a / np.abs(slope), np.inf)
-    A = float(np.min(acc_bound))
-    knots = np.concatenate([[0.0], np.cumsum(L)])
-    S = float(knots[-1])
-    T = float(motion_time(S, 1.0, A))
-    t = sample_times(T, sample_period)
-    s, sd, sdd = (x[:, 0] for x in _trapezoid(t, np.array([S]), np.array([T]),
-                                              np.array([A])))
-    seg = np.clip(np.searchsorted(knots, s, side="right") - 1, 0, len(L) - 1)
-    u = s - knots[seg]
-    pos = W[seg] + slope[seg] * u[:, None]
-    vel = slope[seg] * sd[:, None]
-    acc = slope[seg] * sdd[:, None]
+    knots = np.concatenate([[0.0], np.cumsum(step[keep])])
+    spline = CubicSpline(knots, W, axis=0) if len(W) > 2 else None
+    if spline is None:   # one straight segment
+        qs = np.abs(W[1] - W[0]) / knots[-1]
+        qss = qsss = np.zeros_like(qs)
+    else:
+        # q_sss is constant on each piece and q_ss linear, so their largest values are
+        # exact at the pieces' ends; |q_s| from a dense sampling.
+        dense = np.linspace(0.0, knots[-1], 20 * len(W) + 1)
+        qs = np.max(np.abs(spline(np.concatenate([dense, knots]), 1)), axis=0)
+        qss = np.max(np.abs(spline(knots, 2)), axis=0)
+        qsss = np.max(np.abs(6.0 * spline.c[0]), axis=0)
+    moving = qs > _EPS
+    v_s = float(np.min(limits.velocity[moving] / qs[moving]))
+    for _ in range(60):   # slow down until the curvature terms leave room to accelerate
+        room_a = limits.acceleration - qss * v_s ** 2
+        a_s = PATH_MARGIN * float(np.min(room_a[moving] / qs[moving]))
+        room_j = limits.jerk - qsss * v_s ** 3 - 3 * qss * v_s * a_s
+        j_s = PATH_MARGIN * float(np.min(room_j[moving] / qs[moving]))
+        if a_s > 0 and j_s > 0:
+            break
+        v_s *= 0.7
+    else:
+        raise TrajectoryError("the path is too curved to time within the limits")
+    path = _ruckig(MotionState.at_rest([0.0]), MotionLimits.of(1, v_s, a_s, j_s),
+                   [knots[-1]])
+    end = float(on_nanoseconds(path.duration))
+    crossings = [path.get_first_time_at_position(0, float(x)) for x in knots[1:-1]]
+    times = np.sort(np.concatenate([_phase_boundaries(path, 1),
+                                    sample_times(end, sample_period),
+                                    on_nanoseconds([t for t in crossings if t is not None])]))
+    times = times[np.concatenate([[True], np.diff(times) > KNOT_MERGE])]
+    times[-1] = end
+    s, s1, s2 = (np.array(x)[:, 0] for x in zip(*(path.at_time(float(x)) for x in times)))
+    if spline is None:
+        d = (W[1] - W[0]) / knots[-1]
+        pos, vel, acc = W[0] + np.outer(s, d), np.outer(s1, d), np.outer(s2, d)
+    else:
+        d1 = spline(s, 1)
+        pos = spline(s)
+        vel = d1 * s1[:, None]
+        acc = spline(s, 2) * (s1 ** 2)[:, None] + d1 * s2[:, None]
+    pos[0] = W[0]
     pos[-1] = last
     vel[-1] = 0.0
-    return Trajectory(t, pos, vel, acc)
+    acc[-1] = 0.0
+    return Trajectory(times, pos, vel, acc)
 
 
 # -- Cartesian interpolation ---------------------------------------------------------------

@@ -82,7 +82,7 @@ ROS_BUILD=(
   ros-jazzy-rosidl-typesupport-introspection-c
   ros-jazzy-rosidl-typesupport-introspection-cpp
 )
-PY_DEPS=(numpy scipy pyyaml numba pytest hypothesis)
+PY_DEPS=(numpy scipy pyyaml numba ruckig pytest hypothesis)
 
 say() { printf '[setup] %s\n' "$*"; }
 

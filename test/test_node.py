@@ -33,7 +33,7 @@ from ros2_residual_ik import load_robot, solve  # noqa: E402
 from ros2_residual_ik.config import read_parameter_file  # noqa: E402
 from ros2_residual_ik.oracle import pose_errors as oracle_pose_errors  # noqa: E402
 from ros2_residual_ik.ros.node import ResidualIKNode  # noqa: E402
-from ros2_residual_ik.trajectory import synchronized_duration  # noqa: E402
+from ros2_residual_ik.jtc_model import JointTrajectoryControllerModel, Message  # noqa: E402
 from ros2_residual_ik.ros.conversions import pose_stamped_from_matrix  # noqa: E402
 
 SolveIK = srv.SolveIK
@@ -125,6 +125,12 @@ class Harness:
             return not missing and np.allclose(got, q) and age < 0.5
         assert wait_for(arrived, 10.0)
 
+    def wait_idle(self, q=Q_HOME):
+        """Until the last published motion has ended, then hold q on joint_states: the
+        next motion starts from q."""
+        assert wait_for(lambda: not self.node._timeline.running(self.node._now()), 20.0)
+        self.hold_state(q)
+
     def close(self):
         for e in (self.executor, self.client_executor):
             e.shutdown()
@@ -190,26 +196,43 @@ def assert_good_solution(robot, res, T, pos_tol=1e-4, rot_tol=1e-4):
     assert res.position_error <= 1e-5 + 1e-12
 
 
-def check_controller_rules(robot, msg, T_goal=None):
-    """What joint_trajectory_controller requires of a JointTrajectory, and our timing."""
+def check_controller_rules(robot, msg, T_goal=None, start=None):
+    """What joint_trajectory_controller requires of a JointTrajectory, then the message
+    executed under its rules (jtc_model, 500 Hz) in both bridge modes: the commanded
+    velocity, acceleration and jerk stay within the limits and it ends on the goal."""
     assert list(msg.joint_names) == robot.joint_names
-    assert msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0  # start now
-    assert len(msg.points) >= 1
-    times = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
-                      for p in msg.points])
-    assert times[0] > 0 and np.all(np.diff(times) > 0)
+    stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+    assert stamp > 0                                   # absolute: planned at this time
+    assert len(msg.points) >= 2
+    times = np.array([p.time_from_start.sec * 10**9 + p.time_from_start.nanosec
+                      for p in msg.points], dtype=np.int64)
+    assert times[0] == 0 and np.all(np.diff(times) > 0)
     for p in msg.points:
         assert len(p.positions) == len(p.velocities) == len(p.accelerations) == robot.n
-        assert np.all(np.abs(p.velocities) <= robot.max_velocity * (1 + 1e-9))
-        assert np.all(np.abs(p.accelerations) <= robot.max_acceleration * (1 + 1e-9))
-        assert robot.within_limits(p.positions, tol=1e-9)
     assert np.all(np.array(msg.points[-1].velocities) == 0.0)
-    dt = np.diff(np.concatenate([[0.0], times]))
-    assert np.all(dt <= 0.01 * (1 + 1e-3) + 1e-9)  # trajectory.sample_period
+    P = np.array([p.positions for p in msg.points])
+    V = np.array([p.velocities for p in msg.points])
+    A = np.array([p.accelerations for p in msg.points])
+    if start is not None:
+        np.testing.assert_allclose(P[0], start, atol=1e-9)
+    for from_desired in (False, True):
+        ctl = JointTrajectoryControllerModel(robot.joint_names, P[0],
+                                             interpolate_from_desired_state=from_desired)
+        ctl.receive(Message(robot.joint_names, stamp, times, P, V, A), stamp)
+        acc = []
+        for t in range(stamp, stamp + int(times[-1]) + 10_000_000, 2_000_000):  # 500 Hz
+            c = ctl.update(t)
+            assert np.all(np.abs(c.velocity) <= robot.max_velocity * 1.01)
+            assert np.all(np.abs(c.acceleration) <= robot.max_acceleration * 1.01)
+            assert robot.within_limits(c.position, tol=1e-9)
+            acc.append(c.acceleration)
+        jerk = np.abs(np.diff(acc, axis=0)) / 0.002
+        assert np.all(jerk[1:] <= robot.max_jerk * 1.01)
+        np.testing.assert_allclose(c.position, P[-1], atol=1e-12)
     if T_goal is not None:
-        dp, dr = pose_errors(robot, np.array(msg.points[-1].positions), T_goal)
+        dp, dr = pose_errors(robot, P[-1], T_goal)
         assert dp < 1e-4 and dr < 1e-4
-    return times
+    return times * 1e-9
 
 
 # -- service -------------------------------------------------------------------------------
@@ -379,10 +402,7 @@ def test_service_trajectory_follows_the_controller_rules(ik):
     before = ik.traj_count()
     res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
     assert_good_solution(robot, res, T)
-    times = check_controller_rules(robot, res.trajectory, T)
-    q_goal = np.array(res.trajectory.points[-1].positions)
-    assert times[-1] == pytest.approx(synchronized_duration(Q_HOME, q_goal, robot.max_velocity,
-                                                            robot.max_acceleration), abs=1e-9)
+    check_controller_rules(robot, res.trajectory, T)
     assert wait_for(lambda: ik.traj_count() == before + 1, 5.0)
     check_controller_rules(robot, ik.trajectories[-1][1], T)
 
@@ -391,12 +411,13 @@ def test_cartesian_straight_line(ik):
     robot = ik.robot
     assert all(r.successful for r in ik.set_params(trajectory__cartesian=True))
     try:
+        ik.wait_idle()
         T0 = robot.fk(Q_HOME)
         T = T0.copy()
         T[:3, 3] += [-0.05, -0.1, -0.08]
         res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
         assert_good_solution(robot, res, T)
-        check_controller_rules(robot, res.trajectory, T)
+        check_controller_rules(robot, res.trajectory, T, start=Q_HOME)
         # Every sample's tip lies close to the line (waypoints 5 mm apart, joint-space
         # interpolation between them).
         a, b = T0[:3, 3], T[:3, 3]
@@ -476,22 +497,117 @@ def test_runtime_parameter_changes_are_validated(ik):
 
 # -- teleop topic --------------------------------------------------------------------------
 
-def test_topic_target_publishes_a_controller_ready_trajectory(ik):
-    robot = ik.robot
-    ik.hold_state(Q_HOME)
-    assert wait_for(lambda: ik.target_pub.get_subscription_count() > 0)
-    T = goal(robot)
-    before = ik.traj_count()
+def near_home(robot, dq=0.05):
+    return robot.fk(Q_HOME + dq * np.array([1, -1, 1, -1, 1, -1, 1]))
+
+
+def send_target(ik, T):
     msg = pose_msg(T)
     msg.header.stamp = ik.client_node.get_clock().now().to_msg()
     ik.target_pub.publish(msg)
+
+
+def message_of(msg):
+    """A JointTrajectory as the controller model reads it (integer nanoseconds)."""
+    times = np.array([p.time_from_start.sec * 10**9 + p.time_from_start.nanosec
+                      for p in msg.points], dtype=np.int64)
+    return Message(list(msg.joint_names), msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                   times, np.array([p.positions for p in msg.points]),
+                   np.array([p.velocities for p in msg.points]),
+                   np.array([p.accelerations for p in msg.points]))
+
+
+def execute_stream(robot, messages, from_desired, latency_ns=3_000_000, tick_ns=2_000_000):
+    """Run the messages through the controller model, each received ``latency_ns`` after
+    its stamp, at 500 Hz; the commanded (position, velocity, acceleration) per tick."""
+    messages = [message_of(m) for m in messages]
+    ctl = JointTrajectoryControllerModel(robot.joint_names, messages[0].positions[0],
+                                         interpolate_from_desired_state=from_desired)
+    arrivals = [m.stamp + latency_ns for m in messages]
+    end = max(m.stamp + int(m.times[-1]) for m in messages) + 20 * tick_ns
+    t, k, out = messages[0].stamp, 0, []
+    while t < end:
+        while k < len(messages) and arrivals[k] <= t:
+            ctl.receive(messages[k], t)
+            k += 1
+        c = ctl.update(t)
+        out.append((c.position, c.velocity, c.acceleration))
+        t += tick_ns
+    return [np.array(x) for x in zip(*out)]
+
+
+def assert_within_motion_limits(robot, P, V, A, tick=0.002):
+    assert np.all(np.abs(V) <= robot.max_velocity * 1.01)
+    assert np.all(np.abs(A) <= robot.max_acceleration * 1.01)
+    jerk = np.abs(np.diff(A, axis=0)) / tick
+    assert np.all(jerk <= robot.max_jerk * 1.01), np.max(jerk / robot.max_jerk)
+    for q in P:
+        assert robot.within_limits(q, tol=1e-9)
+
+
+def test_topic_target_publishes_a_controller_ready_trajectory(ik):
+    robot = ik.robot
+    ik.wait_idle()
+    assert wait_for(lambda: ik.target_pub.get_subscription_count() > 0)
+    T = near_home(robot)
+    before = ik.traj_count()
+    send_target(ik, T)
     assert wait_for(lambda: ik.traj_count() > before, 5.0)
     traj = ik.trajectories[-1][1]
-    times = check_controller_rules(robot, traj, T)
-    q_goal = np.array(traj.points[-1].positions)
-    # Timed by the synchronised profile from the current state.
-    assert times[-1] == pytest.approx(synchronized_duration(Q_HOME, q_goal, robot.max_velocity,
-                                                            robot.max_acceleration), abs=1e-9)
+    check_controller_rules(robot, traj, T, start=Q_HOME)
+
+
+def test_a_new_target_mid_motion_blends_without_a_jump(ik):
+    """Targets sent while the arm moves, the last one repeated (a held teleop device):
+    every replacement starts on the running command, so the controller executes the
+    stream within the velocity, acceleration and jerk limits in both bridge modes."""
+    robot = ik.robot
+    ik.wait_idle()
+    before = ik.traj_count()
+    targets = [near_home(robot, dq) for dq in (0.06, 0.12, 0.12, 0.12)]
+    for T in targets:
+        send_target(ik, T)
+        assert wait_for(lambda: ik.traj_count() > before, 5.0)
+        before = ik.traj_count()
+        time.sleep(0.03)
+    msgs = [m for _, m in ik.trajectories[-len(targets):]]
+    for m in msgs[1:]:   # planned while the previous motion was still running
+        assert np.any(np.abs(m.points[0].velocities) > 0)
+    for from_desired in (False, True):
+        P, V, A = execute_stream(robot, msgs, from_desired)
+        assert_within_motion_limits(robot, P, V, A)
+        dp, dr = pose_errors(robot, P[-1], targets[-1])
+        assert dp < 1e-4 and dr < 1e-4
+
+
+def test_a_target_on_another_branch_is_refused_and_counted(ik):
+    robot = ik.robot
+    ik.wait_idle()
+    stats, before = ik.node.stats(), ik.traj_count()
+    # the arm turned 1.5 rad about its base: every solution moves some joint > 0.5 rad
+    send_target(ik, robot.fk(Q_HOME + np.array([1.5, 0, 0, 0, 0, 0, 0])))
+    assert wait_for(lambda: ik.node.stats()["targets_branch_jump"]
+                    == stats["targets_branch_jump"] + 1)
+    assert ik.traj_count() == before
+
+
+def test_an_unreachable_target_keeps_the_last_goal(ik):
+    robot = ik.robot
+    ik.wait_idle()
+    reachable = near_home(robot, 0.04)
+    before = ik.traj_count()
+    send_target(ik, reachable)
+    assert wait_for(lambda: ik.traj_count() == before + 1)
+    stats = ik.node.stats()
+    far = reachable.copy()
+    far[:3, 3] += [10.0, 0.0, 0.0]
+    send_target(ik, far)
+    assert wait_for(lambda: ik.node.stats()["targets_unreachable"]
+                    == stats["targets_unreachable"] + 1)
+    assert ik.traj_count() == before + 1
+    last = ik.trajectories[-1][1]
+    dp, dr = pose_errors(robot, np.array(last.points[-1].positions), reachable)
+    assert dp < 1e-4 and dr < 1e-4
 
 
 def test_stale_and_bad_targets_are_dropped_and_counted(ik):

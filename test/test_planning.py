@@ -12,7 +12,9 @@ from ros2_residual_ik.planning import PlanningError, PlanningSettings, plan_moti
 
 @pytest.fixture(scope="module")
 def panda(robots):
-    return Solver(robots["panda"])
+    solver = Solver(robots["panda"], timeout=0.1)   # the test is about motion, not speed
+    solver.warmup()
+    return solver
 
 
 def assert_timed_within_limits(robot, traj, settings):

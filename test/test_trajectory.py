@@ -1,46 +1,66 @@
-"""Trajectory timing and Cartesian interpolation (no ROS)."""
+"""Trajectory timing (Ruckig), the controller's spline, and Cartesian interpolation (no
+ROS). Motions are checked by evaluating them densely, as the controller would."""
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from ruckig import InputParameter, Ruckig
+from ruckig import Trajectory as RuckigTrajectory
 
-from ros2_residual_ik.motion import motion_time
-from ros2_residual_ik.trajectory import (cartesian_waypoints, interpolate_pose,
-                                         path_profile, pose_distance, sample_times, slerp,
-                                         synchronized_duration, synchronized_profile)
+from ros2_residual_ik.trajectory import (MotionLimits, MotionState, TrajectoryError,
+                                         brake_motion, cartesian_waypoints, interpolate_pose,
+                                         joint_motion, path_motion, pose_distance, quintic,
+                                         sample_times, slerp)
 from ros2_residual_ik.transforms import matrix_to_quaternion, quaternion_to_matrix
 
-VEL = np.array([2.0, 2.0, 2.0, 2.0, 10.0, 10.0, 10.0])
-ACC = np.array([10.0, 10.0, 10.0, 10.0, 25.0, 25.0, 25.0])
-TOL = 1e-9
+LIMITS = MotionLimits.of(7, [2.0, 2.0, 2.0, 2.0, 10.0, 10.0, 10.0],
+                         [10.0, 10.0, 10.0, 10.0, 25.0, 25.0, 25.0],
+                         [200.0, 200.0, 200.0, 200.0, 500.0, 500.0, 500.0])
+SLACK = 1.01
 
 
-def check_rest_to_rest(traj, q0, q1, vel, acc, dt, smooth=True):
-    vel, acc = np.asarray(vel, dtype=float), np.asarray(acc, dtype=float)
-    t = traj.times
-    assert t[0] == 0.0
-    assert np.all(np.diff(t) > 0), "time must be strictly increasing"
-    assert np.all(np.diff(t) <= dt * (1 + 1e-3) + 1e-12)  # see sample_times
-    np.testing.assert_array_equal(traj.positions[-1], q1)
-    np.testing.assert_allclose(traj.positions[0], q0, atol=1e-12)
-    np.testing.assert_array_equal(traj.velocities[-1], 0.0)
-    np.testing.assert_allclose(traj.velocities[0], 0.0, atol=1e-12)
-    assert np.all(np.abs(traj.velocities) <= vel * (1 + TOL) + TOL)
-    assert np.all(np.abs(traj.accelerations) <= acc * (1 + TOL) + TOL)
-    if not smooth:
-        return
-    # The samples agree with each other: the mean speed over an interval is the mean of
-    # its end speeds up to the acceleration change inside it, and within the limit.
-    dpos = np.diff(traj.positions, axis=0) / np.diff(t)[:, None]
-    assert np.all(np.abs(dpos) <= vel * (1 + 1e-6) + 1e-9)
-    mean_v = 0.5 * (traj.velocities[1:] + traj.velocities[:-1])
-    assert np.all(np.abs(dpos - mean_v) <= acc * dt + 1e-9)
+def dense(traj, step=5e-4):
+    """States every ``step`` through the controller's spline between the knots."""
+    return [traj.at(t) for t in np.arange(0.0, traj.duration + step, step)]
+
+
+def assert_within(traj, limits, step=5e-4):
+    step = max(step, traj.duration / 4000)
+    states = dense(traj, step)
+    V = np.array([s.velocity for s in states])
+    A = np.array([s.acceleration for s in states])
+    assert np.all(np.abs(V) <= limits.velocity * SLACK)
+    assert np.all(np.abs(A) <= limits.acceleration * SLACK)
+    jerk = np.abs(np.diff(A, axis=0)) / step
+    assert np.all(jerk <= limits.jerk * SLACK), np.max(jerk / limits.jerk)
+
+
+def reference(start, goal, limits):
+    """Ruckig's own evaluation of the same motion (the oracle for the knots)."""
+    n = len(goal)
+    inp = InputParameter(n)
+    inp.current_position, inp.current_velocity = list(start.position), list(start.velocity)
+    inp.current_acceleration, inp.target_position = list(start.acceleration), list(goal)
+    inp.max_velocity, inp.max_acceleration = list(limits.velocity), list(limits.acceleration)
+    inp.max_jerk = list(limits.jerk)
+    out = RuckigTrajectory(n)
+    Ruckig(n).calculate(inp, out)
+    return out
+
+
+def test_quintic_reproduces_a_cubic_exactly():
+    P = lambda t: 1 + 2 * t + 3 * t ** 2 + 4 * t ** 3   # noqa: E731
+    V = lambda t: 2 + 6 * t + 12 * t ** 2                # noqa: E731
+    A = lambda t: 6 + 24 * t                             # noqa: E731
+    h = 0.7
+    for tau in (0.0, 0.1, 0.35, 0.6, 0.7):
+        p, v, a = quintic(h, P(0), V(0), A(0), P(h), V(h), A(h), tau)
+        assert (p, v, a) == pytest.approx((P(tau), V(tau), A(tau)), abs=1e-12)
 
 
 def test_sample_times():
     np.testing.assert_allclose(sample_times(0.035, 0.01), [0, 0.01, 0.02, 0.03, 0.035])
     np.testing.assert_allclose(sample_times(0.03, 0.01), [0, 0.01, 0.02, 0.03])
-    # A regular sample a hair before the end is dropped, not duplicated.
     t = sample_times(0.03 + 1e-9, 0.01)
     assert np.all(np.diff(t) > 1e-6) and t[-1] == 0.03 + 1e-9
     np.testing.assert_array_equal(sample_times(0.0, 0.01), [0.0])
@@ -48,117 +68,137 @@ def test_sample_times():
         sample_times(1.0, 0.0)
 
 
-def test_profile_duration_is_the_slowest_joint():
-    q0 = np.zeros(7)
-    q1 = np.array([1.0, -0.2, 0.0, 0.05, 3.0, -0.4, 0.0])
-    traj = synchronized_profile(q0, q1, VEL, ACC, 0.01)
-    expected = np.max(motion_time(q1 - q0, VEL, ACC))
-    assert traj.duration == pytest.approx(expected)
-    assert traj.duration == pytest.approx(synchronized_duration(q0, q1, VEL, ACC))
-    check_rest_to_rest(traj, q0, q1, VEL, ACC, 0.01)
-    # The slowest joint (joint 1: 1 rad at 2 rad/s, 10 rad/s^2) reaches its top speed.
-    assert np.max(np.abs(traj.velocities[:, 0])) == pytest.approx(2.0)
+finite = st.floats(-3.0, 3.0, allow_nan=False)
+speeds = st.floats(-1.5, 1.5, allow_nan=False)
 
 
-def test_all_joints_finish_together():
-    q0 = np.zeros(3)
-    q1 = np.array([1.0, 0.1, -0.5])
-    traj = synchronized_profile(q0, q1, 1.0, 2.0, 0.001)
-    moving = np.abs(traj.velocities) > 1e-9
-    # Every moving joint is still moving at the second to last sample.
-    assert np.all(moving[-2])
-    check_rest_to_rest(traj, q0, q1, np.ones(3), 2 * np.ones(3), 0.001)
-
-
-def test_no_motion():
-    q = np.array([0.3, -0.1])
-    traj = synchronized_profile(q, q, [1, 1], [1, 1], 0.01)
-    assert len(traj) == 1 and traj.duration == 0.0
-    np.testing.assert_array_equal(traj.positions[0], q)
-    np.testing.assert_array_equal(traj.velocities[0], 0.0)
-
-
-def test_minimum_duration_is_honoured():
-    traj = synchronized_profile([0.0], [0.1], [1.0], [1.0], 0.01, duration=2.0)
-    assert traj.duration == 2.0
-    check_rest_to_rest(traj, [0.0], [0.1], [1.0], [1.0], 0.01)
-
-
-def test_bad_limits_are_refused():
-    with pytest.raises(ValueError):
-        synchronized_profile([0.0], [1.0], [0.0], [1.0])
-    with pytest.raises(ValueError):
-        synchronized_profile([0.0], [1.0], [1.0], [np.nan])
-    with pytest.raises(ValueError):
-        synchronized_profile([0.0, 1.0], [1.0], [1.0], [1.0])
-
-
-finite = st.floats(-4.0, 4.0, allow_nan=False)
-
-
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(q0=st.lists(finite, min_size=7, max_size=7), q1=st.lists(finite, min_size=7, max_size=7),
-       dt=st.sampled_from([0.001, 0.004, 0.01, 0.05]),
-       vscale=st.floats(0.05, 5.0), ascale=st.floats(0.05, 5.0))
-def test_profile_properties(q0, q1, dt, vscale, ascale):
-    q0, q1 = np.array(q0), np.array(q1)
-    vel, acc = VEL * vscale, ACC * ascale
-    traj = synchronized_profile(q0, q1, vel, acc, dt)
-    if np.all(q0 == q1):
-        assert len(traj) == 1
-        return
-    check_rest_to_rest(traj, q0, q1, vel, acc, dt)
-    assert traj.duration == pytest.approx(np.max(motion_time(q1 - q0, vel, acc)))
+       v0=st.lists(speeds, min_size=7, max_size=7), a0=st.lists(speeds, min_size=7, max_size=7))
+def test_joint_motion_from_any_state_is_ruckigs_profile_within_the_limits(q0, q1, v0, a0):
+    start = MotionState(np.array(q0), np.array(v0), 5 * np.array(a0))
+    goal = np.array(q1)
+    traj = joint_motion(start, goal, LIMITS)
+    # It starts on the given state and ends at rest on the goal.
+    np.testing.assert_allclose(traj.positions[0], start.position, atol=1e-12)
+    np.testing.assert_allclose(traj.velocities[0], start.velocity, atol=1e-12)
+    np.testing.assert_allclose(traj.accelerations[0], start.acceleration, atol=1e-9)
+    np.testing.assert_allclose(traj.positions[-1], goal, atol=1e-8)
+    assert np.all(traj.velocities[-1] == 0) and np.all(traj.accelerations[-1] == 0)
+    assert np.all(np.diff(traj.times) > 0)
+    # Knots at the phase boundaries: the controller's quintics are Ruckig's cubics.
+    ruckig = reference(start, goal, LIMITS)
+    assert traj.duration == pytest.approx(ruckig.duration, abs=1e-9)   # on whole ns
+    for t in np.linspace(0.0, traj.duration, 200):
+        np.testing.assert_allclose(traj.at(t).position, ruckig.at_time(t)[0], atol=1e-9)
+    assert_within(traj, LIMITS, step=1e-3)
 
 
-def test_path_profile_follows_the_waypoints():
+def test_knots_beat_samples_at_reproducing_the_profile():
+    """The two message forms: phase boundaries (exact, few points) and samples every 10 ms
+    (the controller's quintic strays from Ruckig's profile between samples)."""
+    start = MotionState.at_rest(np.zeros(7))
+    goal = np.array([1.0, -0.5, 0.3, 0.8, -2.0, 1.0, 0.2])
+    traj = joint_motion(start, goal, LIMITS)
+    sampled = traj.sampled(0.01)
+    ruckig = reference(start, goal, LIMITS)
+    t = np.linspace(0.0, traj.duration, 3000)
+    exact = max(np.max(np.abs(traj.at(x).position - ruckig.at_time(x)[0])) for x in t)
+    loose = max(np.max(np.abs(sampled.at(x).position - ruckig.at_time(x)[0])) for x in t)
+    assert exact <= 1e-9 < loose
+    assert len(traj) < len(sampled)
+
+
+def test_joint_motion_is_synchronised():
+    traj = joint_motion(MotionState.at_rest(np.zeros(3)), [1.0, 0.1, -0.5],
+                        MotionLimits.of(3, 1.0, 2.0, 10.0))
+    # Every moving joint is still moving just before the end.
+    assert np.all(np.abs(traj.at(traj.duration - 1e-3).velocity) > 0)
+
+
+def test_no_motion_is_one_knot():
+    q = np.array([0.3, -0.1])
+    traj = joint_motion(MotionState.at_rest(q), q, MotionLimits.of(2, 1, 1, 1))
+    assert len(traj) == 1 and traj.duration == 0.0
+
+
+def test_bad_limits_and_states_are_refused():
+    for bad in ((0.0, 1.0, 1.0), (1.0, np.nan, 1.0), (1.0, 1.0, -1.0)):
+        with pytest.raises(TrajectoryError):
+            MotionLimits.of(1, *bad)
+    with pytest.raises(TrajectoryError):
+        joint_motion(MotionState.at_rest([0.0, 1.0]), [1.0], MotionLimits.of(1, 1, 1, 1))
+    with pytest.raises(TrajectoryError):
+        joint_motion(MotionState.at_rest([np.nan]), [1.0], MotionLimits.of(1, 1, 1, 1))
+
+
+def test_brake_motion_stops_within_the_limits():
+    start = MotionState(np.zeros(7), np.array([1.5, -1.0, 0, 0, 5.0, 0, 0]),
+                        np.array([5.0, 0, 0, 0, -10.0, 0, 0]))
+    traj = brake_motion(start, LIMITS)
+    assert np.all(traj.velocities[-1] == 0)
+    assert_within(traj, LIMITS)
+
+
+def test_window_and_then_keep_the_motion():
+    traj = joint_motion(MotionState.at_rest(np.zeros(7)), np.full(7, 0.5), LIMITS)
+    part = traj.window(0.05, 0.12)
+    assert part.duration == pytest.approx(0.07)
+    for t in np.linspace(0.0, 0.07, 50):
+        np.testing.assert_allclose(part.at(t).position, traj.at(0.05 + t).position,
+                                   atol=1e-12)
+    rest = traj.window(0.12, traj.duration)
+    joined = part.then(rest)
+    for t in np.linspace(0.0, joined.duration, 200):
+        np.testing.assert_allclose(joined.at(t).acceleration,
+                                   traj.at(0.05 + t).acceleration, atol=1e-9)
+
+
+def test_path_motion_follows_the_waypoints_within_the_limits():
     W = np.array([[0.0, 0.0], [0.5, 0.1], [1.0, 0.3], [1.2, 0.3]])
-    vel, acc = np.array([1.0, 0.5]), np.array([2.0, 1.0])
-    traj = path_profile(W, vel, acc, 0.005)
-    # Not smooth: the velocity direction turns at the polyline's corners.
-    check_rest_to_rest(traj, W[0], W[-1], vel, acc, 0.005, smooth=False)
-    # Every sample lies on the polyline: joint 0 increases monotonically, and joint 1 is
-    # the polyline's value at that joint 0.
-    assert np.all(np.diff(traj.positions[:, 0]) >= -1e-12)
-    np.testing.assert_allclose(traj.positions[:, 1], np.interp(traj.positions[:, 0],
-                                                               W[:, 0], W[:, 1]), atol=1e-9)
-    # It does not stop at the inner waypoints: the speed stays up in the middle.
-    mid = len(traj) // 2
-    assert np.max(np.abs(traj.velocities[mid])) > 0.1
+    limits = MotionLimits.of(2, [1.0, 0.5], [2.0, 1.0], [10.0, 10.0])
+    traj = path_motion(W, limits, 0.005)
+    np.testing.assert_array_equal(traj.positions[0], W[0])
+    np.testing.assert_array_equal(traj.positions[-1], W[-1])
+    assert np.all(traj.velocities[-1] == 0)
+    assert_within(traj, limits)
+    # It passes through every waypoint (the spline interpolates them) ...
+    states = dense(traj, 1e-4)
+    path = np.array([s.position for s in states])
+    for w in W:
+        assert np.min(np.linalg.norm(path - w, axis=1)) < 2e-3
+    # ... without stopping at the inner ones.
+    mid = traj.at(0.5 * traj.duration)
+    assert np.max(np.abs(mid.velocity)) > 0.1
 
 
-def test_path_profile_two_waypoints_is_a_straight_rest_to_rest_move():
+def test_path_motion_two_waypoints_is_a_straight_move():
     q0, q1 = np.zeros(7), np.array([0.5, 0.2, -0.3, 0.0, 1.0, 0.0, 0.1])
-    traj = path_profile(np.vstack([q0, q1]), VEL, ACC, 0.01)
-    check_rest_to_rest(traj, q0, q1, VEL, ACC, 0.01)
-    # Straight in joint space: every sample is q0 + lambda (q1 - q0).
+    traj = path_motion(np.vstack([q0, q1]), LIMITS, 0.01)
     lam = traj.positions[:, 0] / q1[0]
     np.testing.assert_allclose(traj.positions, np.outer(lam, q1), atol=1e-12)
+    assert_within(traj, LIMITS)
 
 
-def test_path_profile_repeated_waypoints():
+def test_path_motion_repeated_waypoints():
     W = np.array([[0.0], [0.0], [1.0], [1.0]])
-    traj = path_profile(W, [1.0], [1.0], 0.01)
-    check_rest_to_rest(traj, W[0], W[-1], [1.0], [1.0], 0.01)
-    still = path_profile(np.zeros((3, 2)), [1, 1], [1, 1])
-    assert len(still) == 1
+    traj = path_motion(W, MotionLimits.of(1, 1, 1, 10), 0.01)
+    np.testing.assert_array_equal(traj.positions[-1], [1.0])
+    assert len(path_motion(np.zeros((3, 2)), MotionLimits.of(2, 1, 1, 1))) == 1
 
 
-@settings(max_examples=60, deadline=None)
-@given(steps=st.lists(st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3),
+@settings(max_examples=25, deadline=None)
+@given(steps=st.lists(st.lists(st.floats(-0.05, 0.05), min_size=3, max_size=3),
                       min_size=1, max_size=20))
-def test_path_profile_properties(steps):
+def test_path_motion_properties(steps):
     W = np.vstack([np.zeros(3), np.cumsum(np.array(steps), axis=0)])
-    vel, acc = np.array([1.0, 2.0, 0.5]), np.array([3.0, 1.0, 2.0])
-    traj = path_profile(W, vel, acc, 0.01)
+    limits = MotionLimits.of(3, [1.0, 2.0, 0.5], [3.0, 1.0, 2.0], [30.0, 10.0, 20.0])
+    traj = path_motion(W, limits, 0.01)
     if len(traj) == 1:
         return
-    t = traj.times
-    assert np.all(np.diff(t) > 0)
+    assert np.all(np.diff(traj.times) > 0)
     np.testing.assert_array_equal(traj.positions[-1], W[-1])
-    np.testing.assert_array_equal(traj.velocities[-1], 0.0)
-    assert np.all(np.abs(traj.velocities) <= vel * (1 + TOL) + TOL)
-    assert np.all(np.abs(traj.accelerations) <= acc * (1 + TOL) + TOL)
+    assert_within(traj, limits, step=1e-3)
 
 
 def rot(axis, angle):

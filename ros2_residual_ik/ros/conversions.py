@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Optional, Sequence
 
 import numpy as np
-from builtin_interfaces.msg import Duration
+from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseStamped
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -88,26 +88,24 @@ def seed_from_joint_state(robot: Robot, js: JointState) -> np.ndarray:
     return q
 
 
+def time_from_nanoseconds(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
 def joint_trajectory(joint_names: Sequence[str], traj: Trajectory,
-                     hold_time: float) -> JointTrajectory:
-    """A JointTrajectory as joint_trajectory_controller takes it: the start sample (t = 0,
-    the current state) left out, time_from_start strictly increasing, header stamp 0
-    (start now), ending at rest on the goal. A motion shorter than a microsecond holds the
-    goal, ``hold_time`` in."""
+                     stamp: int) -> JointTrajectory:
+    """A JointTrajectory of every knot (positions, velocities, accelerations), stamped
+    with the absolute clock time ``stamp`` [ns] that its first point, at time_from_start
+    0, belongs to. It ends at rest on the goal."""
     msg = JointTrajectory()
+    msg.header.stamp = time_from_nanoseconds(int(stamp))
     msg.joint_names = list(joint_names)
-    if traj.duration < 1e-6:
-        zero = [0.0] * len(joint_names)
-        msg.points = [JointTrajectoryPoint(positions=traj.positions[-1].tolist(),
-                                           velocities=zero, accelerations=zero,
-                                           time_from_start=duration_from_seconds(hold_time))]
-        return msg
     pos, vel, acc = traj.positions.tolist(), traj.velocities.tolist(), \
         traj.accelerations.tolist()
     msg.points = [JointTrajectoryPoint(positions=pos[k], velocities=vel[k],
                                        accelerations=acc[k],
                                        time_from_start=duration_from_seconds(traj.times[k]))
-                  for k in range(1, len(traj.times))]
+                  for k in range(len(traj.times))]
     return msg
 
 
@@ -137,6 +135,10 @@ def fixed_frames_from_parameters(names, poses) -> dict[str, np.ndarray]:
             raise ConfigError(f"frame {name!r}: {exc}", "fixed_frames.poses") from None
         frames[name] = pose_to_matrix(pose[:3], quat)
     return frames
+
+
+def seconds_from_time(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def stamp_seconds(stamp) -> Optional[float]:

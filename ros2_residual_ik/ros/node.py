@@ -45,9 +45,10 @@ from ros2_residual_ik_interfaces.srv import SolveIK
 from ..config import config_dirs, robot_from_parameters
 from ..errors import (ConfigError, IKError, InvalidOptionError, InvalidSeedError,
                       InvalidTargetError)
-from ..planning import PlanningError, plan_motion
+from ..planning import CommandTimeline, PlanningError, plan_motion
 from ..robot import Robot
 from ..solver import MODES, Solver
+from ..trajectory import MotionState
 from . import parameters
 from .conversions import (fixed_frames_from_parameters, joint_trajectory, matrix_from_pose,
                           seed_from_joint_state, stamp_seconds)
@@ -78,37 +79,47 @@ def request_error(exc: IKError) -> RequestError:
 
 
 class JointStateCache:
-    """The latest position of every configured joint, merged from (possibly partial)
-    JointState messages, with the time each joint was last heard of."""
+    """The latest position (and velocity, when given) of every configured joint, merged
+    from (possibly partial) JointState messages, with the time each joint was last heard
+    of."""
 
     def __init__(self, joint_names):
         self.names = list(joint_names)
         self.index = {name: i for i, name in enumerate(self.names)}
         self.q = np.full(len(self.names), np.nan)
+        self.dq = np.zeros(len(self.names))
         self.stamp = np.full(len(self.names), -np.inf)
         self.lock = threading.Lock()
 
-    def update(self, names, positions, now) -> int:
+    def update(self, names, positions, now, velocities=()) -> int:
         """Merge one message; the number of configured joints it carried, -1 if bad."""
         if len(names) != len(positions):
             return -1
+        with_velocity = len(velocities) == len(names)
         hit = 0
         with self.lock:
-            for name, value in zip(names, positions):
+            for k, (name, value) in enumerate(zip(names, positions)):
                 i = self.index.get(name)
                 if i is not None and math.isfinite(value):
                     self.q[i] = value
+                    v = velocities[k] if with_velocity else 0.0
+                    self.dq[i] = v if math.isfinite(v) else 0.0
                     self.stamp[i] = now
                     hit += 1
         return hit
 
     def snapshot(self, now):
         """(q, age of the oldest joint [s], names never received)."""
+        q, _, age, missing = self.snapshot_with_velocity(now)
+        return q, age, missing
+
+    def snapshot_with_velocity(self, now):
+        """(q, dq, age of the oldest joint [s], names never received)."""
         with self.lock:
-            q = self.q.copy()
+            q, dq = self.q.copy(), self.dq.copy()
             oldest = float(np.min(self.stamp))
             missing = [self.names[i] for i in np.flatnonzero(~np.isfinite(self.stamp))]
-        return q, (now - oldest if not missing else math.inf), missing
+        return q, dq, (now - oldest if not missing else math.inf), missing
 
 
 class ResidualIKNode(Node):
@@ -130,10 +141,10 @@ class ResidualIKNode(Node):
         self._state: JointStateCache | None = None
         self._stats = dict.fromkeys(("service_calls", "targets_received", "targets_solved",
                                      "targets_superseded", "targets_stale", "targets_failed",
-                                     "trajectories_published"), 0)
+                                     "targets_unreachable", "targets_branch_jump",
+                                     "targets_approximate", "trajectories_published"), 0)
         self._stats_lock = threading.Lock()
-        self._last_goal = None          # end of the last published trajectory
-        self._motion_end = -math.inf    # monotonic time that trajectory ends
+        self._timeline = CommandTimeline()   # what the controller was last sent
         self.last_target_lag = None     # receive -> publish of the last teleop target [s]
 
         if values.get("kinematics") is None and values.get("robot_description"):
@@ -223,8 +234,7 @@ class ResidualIKNode(Node):
         self.get_logger().info(f"solver ready in {time.monotonic() - t0:.1f} s")
         if self._robot is None or self._robot.joint_names != robot.joint_names:
             self._state = JointStateCache(robot.joint_names)
-        self._last_goal = None
-        self._motion_end = -math.inf
+        self._timeline.clear()
         self._solver = solver
         self.get_logger().info(f"robot {robot.name}: {robot.n} joints {robot.joint_names}, "
                                f"{robot.base_frame} -> {robot.tip_frame}")
@@ -270,13 +280,17 @@ class ResidualIKNode(Node):
     # -- inputs ---------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
         state = self._state
-        if state is not None and state.update(msg.name, msg.position, time.monotonic()) < 0:
+        if state is not None and state.update(msg.name, msg.position, time.monotonic(),
+                                              msg.velocity) < 0:
             self.get_logger().warning(
                 f"joint_states message with {len(msg.name)} names and {len(msg.position)} "
                 "positions ignored", throttle_duration_sec=5.0)
 
     def _current_state(self) -> np.ndarray:
-        q, age, missing = self._state.snapshot(time.monotonic())
+        return self._measured_state().position
+
+    def _measured_state(self) -> MotionState:
+        q, dq, age, missing = self._state.snapshot_with_velocity(time.monotonic())
         if missing:
             raise RequestError(Codes.INVALID_ROBOT_STATE,
                                f"no joint state yet for {missing} on joint_states; "
@@ -286,7 +300,7 @@ class ResidualIKNode(Node):
             raise RequestError(Codes.INVALID_ROBOT_STATE,
                                f"joint state is stale: {age:.3f} s old (joint_state_timeout "
                                f"{limit:g} s); publish joint_states or send a seed")
-        return q
+        return MotionState(q, dq, np.zeros_like(q))
 
     def _target(self, robot: Robot, msg: PoseStamped) -> tuple[np.ndarray, str]:
         """The target as a 4x4 in the base frame, and a note about its normalisation."""
@@ -302,13 +316,44 @@ class ResidualIKNode(Node):
                            f"{known} (no tf2 lookups)")
 
     # -- output ---------------------------------------------------------------------------
-    def _publish(self, robot: Robot, traj) -> JointTrajectory:
-        msg = joint_trajectory(robot.joint_names, traj, self._planning.sample_period)
+    def _now(self) -> int:
+        """The node's clock [ns] (ROS time: follows /clock with use_sim_time)."""
+        return self.get_clock().now().nanoseconds
+
+    def _takeover(self, now: int) -> int:
+        return now + int(round(self._planning.replan_lead * 1e9))
+
+    def _reference_state(self, now: int, takeover: int,
+                         seed: np.ndarray | None = None) -> MotionState:
+        """Where the controller's command will be at ``takeover``: on the running
+        trajectory, else at the end of the last one while joint_states agree with it,
+        else the measured state (with its velocities when joint_states carry them), else
+        a request's ``seed`` at rest."""
+        if self._timeline.running(now):
+            return self._timeline.state_at(takeover)
+        try:
+            measured = self._measured_state()
+        except RequestError:
+            if seed is None:
+                raise
+            return MotionState.at_rest(seed)
+        end = self._timeline.state_at(takeover)
+        if end is not None and np.max(np.abs(end.position - measured.position)) \
+                <= self._planning.state_tolerance:
+            return end
+        return measured
+
+    def _move(self, solver: Solver, target: np.ndarray, goal: np.ndarray, now: int,
+              takeover: int, reference: MotionState, **options) -> tuple:
+        """Plan from ``reference`` to ``goal`` and send it: the running trajectory until
+        ``takeover``, then the new motion, stamped ``now``. (plan, message)"""
+        plan = plan_motion(solver, reference, target, self._planning, goal=goal, **options)
+        traj = self._timeline.prefix(now, takeover, reference).then(plan.trajectory)
+        msg = joint_trajectory(solver.robot.joint_names, traj, now)
         self._trajectory_pub.publish(msg)
-        self._last_goal = traj.positions[-1].copy()
-        self._motion_end = time.monotonic() + traj.duration
+        self._timeline.sent(now, traj)
         self._count("trajectories_published")
-        return msg
+        return plan, msg
 
     def _count(self, key: str, k: int = 1) -> None:
         with self._stats_lock:
@@ -400,10 +445,13 @@ class ResidualIKNode(Node):
         message = result.message + (f"; {note}" if note else "")
         if request.publish_trajectory:
             with self._solve_lock:
-                plan = plan_motion(solver, seed, T, self._planning, goal=result.q, **options)
-                response.trajectory = self._publish(robot, plan.trajectory)
+                now = self._now()
+                takeover = self._takeover(now)
+                plan, response.trajectory = self._move(
+                    solver, T, result.q, now, takeover,
+                    self._reference_state(now, takeover, seed), **options)
             response.solution.position = plan.goal.tolist()
-            message += f"; trajectory of {plan.trajectory.duration:.3f} s published"
+            message += f"; motion of {plan.trajectory.duration:.3f} s published"
         response.success = True
         response.error_code = Codes.SUCCESS
         response.message = message
@@ -459,23 +507,46 @@ class ResidualIKNode(Node):
                                         throttle_duration_sec=1.0)
 
     def _follow(self, msg: PoseStamped, received: float) -> None:
+        """Move to a teleop target from the commanded state, blending into the running
+        motion. A target without a solution keeps the last reachable goal; a solution on
+        another branch (a jump above trajectory.max_joint_jump) is refused."""
         solver = self._solver
         if solver is None:
             raise RequestError(Codes.FAILURE, "no robot model yet")
         robot = solver.robot
         T, _ = self._target(robot, msg)
         with self._solve_lock:
-            moving = self._last_goal is not None and time.monotonic() < self._motion_end
-            start = self._last_goal if moving else self._current_state()
-            result = solver.solve(T, start)
-            if not result.success:
-                raise RequestError(Codes.NO_IK_SOLUTION,
-                                   f"no IK solution ({result.status.value}): "
-                                   f"{result.message}")
-            plan = plan_motion(solver, start, T, self._planning, goal=result.q)
-            self._publish(robot, plan.trajectory)
+            now = self._now()
+            takeover = self._takeover(now)
+            reference = self._reference_state(now, takeover)
+            result = solver.solve(T, robot.wrap(reference.position))
+            if not result.success and not self._approximate(result):
+                self._count("targets_unreachable")
+                self.get_logger().warning(
+                    f"target_pose unreachable ({result.message}); keeping the last "
+                    f"reachable goal", throttle_duration_sec=1.0)
+                return
+            jump = np.abs(robot.joint_distance(reference.position, result.q))
+            j = int(np.argmax(jump))
+            if jump[j] > self._planning.max_joint_jump:
+                self._count("targets_branch_jump")
+                self.get_logger().warning(
+                    f"target_pose refused: its solution moves {robot.joint_names[j]} by "
+                    f"{jump[j]:.3g} (trajectory.max_joint_jump "
+                    f"{self._planning.max_joint_jump:g}); another branch",
+                    throttle_duration_sec=1.0)
+                return
+            self._move(solver, T, result.q, now, takeover, reference)
         self.last_target_lag = time.monotonic() - received
         self._count("targets_solved")
+
+    def _approximate(self, result) -> bool:
+        bound = self._values["teleop.approximate_max_error"]
+        ok = (self._values["teleop.approximate"] and result.position_error <= bound
+              and result.orientation_error <= bound)
+        if ok:
+            self._count("targets_approximate")
+        return ok
 
     def destroy_node(self):
         with self._wake:

@@ -15,7 +15,7 @@ from typing import Any, Callable, Optional
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
-from ..planning import PlanningSettings
+from ..planning import POINTS, PlanningSettings
 from ..solver import SETTING_NAMES, Settings
 
 Check = Callable[[Any], Optional[str]]
@@ -54,8 +54,18 @@ def anything(v) -> Optional[str]:
     return None
 
 
+def one_of(*choices) -> Check:
+    def check(v) -> Optional[str]:
+        return None if v in choices else f"must be one of {', '.join(choices)}, got {v!r}"
+    return check
+
+
+points = one_of(*POINTS)
+
+
 CONSTRAINTS = {positive: "> 0", non_negative: ">= 0 (0: off)", fraction: "in (0, 1]",
-               boolean: "true | false", count: "integer >= 1", text: "", anything: ""}
+               boolean: "true | false", count: "integer >= 1", text: "", anything: "",
+               points: " | ".join(POINTS)}
 
 
 @dataclass(frozen=True)
@@ -86,12 +96,24 @@ NODE_PARAMETERS = [
                   "ask for", positive),
     ParameterSpec("robot_description", "", "URDF text, used when kinematics is 'urdf'; a "
                   "change reloads the robot", text),
+    ParameterSpec("teleop.approximate", False, "follow a target_pose without an exact "
+                  "solution when the best effort is within teleop.approximate_max_error",
+                  boolean),
+    ParameterSpec("teleop.approximate_max_error", 0.01, "largest position error [m] (and "
+                  "orientation error [rad]) an approximate teleop goal may have", positive),
 ]
 
 _TRAJECTORY_TEXT = {
     "sample_period": ("trajectory sample period [s]", positive),
     "velocity_scaling": ("fraction of max_velocity to use", fraction),
     "acceleration_scaling": ("fraction of max_acceleration to use", fraction),
+    "jerk_scaling": ("fraction of max_jerk to use", fraction),
+    "points": ("joint motions as Ruckig's phase boundaries (exact, few points) or sampled "
+               "every sample_period", points),
+    "replan_lead": ("a new motion takes over this long [s] after it is planned; cover the "
+                    "transport and one controller tick", positive),
+    "state_tolerance": ("plan from the end of the last motion while joint_states are this "
+                        "close to it [rad or m], else from joint_states", positive),
     "cartesian": ("true: move the tip along a straight line (lerp + slerp)", boolean),
     "cartesian_step": ("largest translation between Cartesian waypoints [m]", positive),
     "cartesian_angle_step": ("largest rotation between Cartesian waypoints [rad]", positive),

@@ -1,0 +1,144 @@
+"""A mock joint_trajectory_controller: executes JointTrajectory messages with Jazzy's rules
+(``jtc_model``) and publishes the commanded state on ``joint_states``, as ros2_control's
+mock components do, so the IK node can be tried with teleop and no hardware.
+
+    residual_ik_mock_controller --ros-args -p robot_file:=config/panda.yaml
+    python -m ros2_residual_ik.ros.mock_controller --ros-args -p robot_file:=panda \\
+        -p interpolate_from_desired_state:=true
+
+It reads the robot's joint names (and, for the start, the middle of its limits) from the
+IK node's robot file: a path, or the name of a shipped one.
+
+Interfaces: subscribes ``joint_trajectory`` (trajectory_msgs/JointTrajectory); publishes
+``joint_states`` (sensor_msgs/JointState) at ``state_publish_rate``.
+"""
+from __future__ import annotations
+
+import sys
+import threading
+from collections import deque
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from ..config import find_robot_config, load_robot
+from ..errors import ConfigError
+from ..jtc_model import JointTrajectoryControllerModel, Message, TrajectoryRejected
+from . import parameters
+
+NODE_NAME = "mock_joint_trajectory_controller"
+
+
+def message_from_joint_trajectory(msg: JointTrajectory) -> Message:
+    """The parts of a JointTrajectory the controller model reads, in integer ns."""
+    points = msg.points
+    n = len(msg.joint_names)
+
+    def column(field):
+        values = [getattr(p, field) for p in points]
+        if all(len(v) == n for v in values):
+            return np.array(values, dtype=float).reshape(len(points), n)
+        return None
+    times = np.array([p.time_from_start.sec * 10**9 + p.time_from_start.nanosec
+                      for p in points], dtype=np.int64)
+    return Message(list(msg.joint_names), msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                   times, column("positions"), column("velocities"), column("accelerations"))
+
+
+class MockJointTrajectoryController(Node):
+    """The controller model on a timer at ``update_rate``, fed by ``joint_trajectory``.
+    ``history`` keeps the last ``history_length`` commanded states (time [ns], position,
+    velocity, acceleration) for benchmarks and tests."""
+
+    def __init__(self, **node_kwargs):
+        node_kwargs.setdefault("automatically_declare_parameters_from_overrides", True)
+        super().__init__(NODE_NAME, **node_kwargs)
+        own = {"robot_file": ("seed_7dof", "the IK node's robot file (path or shipped name)"),
+               "update_rate": (500.0, "control cycles per second"),
+               "state_publish_rate": (100.0, "joint_states messages per second"),
+               "interpolate_from_desired_state": (
+                   False, "bridge from the last command (true) or the measured state"),
+               "history_length": (0, "commanded states kept in memory (0: none)")}
+        for name, (default, text) in own.items():
+            if not self.has_parameter(name):
+                self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        values = {p.name: parameters.plain(p.value)
+                  for p in self.get_parameters(self.list_parameters([], 0).names)
+                  if p.value is not None}
+        for name in ("update_rate", "state_publish_rate"):
+            error = parameters.positive(values[name])
+            if error:
+                raise ConfigError(error, name)
+        robot = load_robot(find_robot_config(values["robot_file"]))
+        start = values.get("initial_positions", robot.mid.tolist())
+        self.robot = robot
+        self.model = JointTrajectoryControllerModel(
+            robot.joint_names, np.array(start, dtype=float),
+            interpolate_from_desired_state=bool(values["interpolate_from_desired_state"]))
+        self.history = deque(maxlen=int(values["history_length"]) or 1)
+        self._record = int(values["history_length"]) > 0
+        self._lock = threading.Lock()
+        self.rejected = 0
+        self.create_subscription(JointTrajectory, "joint_trajectory", self._on_trajectory, 10)
+        self._state_pub = self.create_publisher(JointState, "joint_states", 10)
+        self.create_timer(1.0 / values["update_rate"], self._update)
+        self.create_timer(1.0 / values["state_publish_rate"], self._publish_state)
+
+    def _now(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        try:
+            with self._lock:
+                self.model.receive(message_from_joint_trajectory(msg), self._now())
+        except TrajectoryRejected as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"trajectory rejected: {exc}")
+
+    def _update(self) -> None:
+        now = self._now()
+        with self._lock:
+            c = self.model.update(now)
+        if self._record:
+            self.history.append((now, c.position, c.velocity, c.acceleration))
+
+    def _publish_state(self) -> None:
+        with self._lock:
+            c = self.model.command
+        msg = JointState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.name = self.robot.joint_names
+        msg.position = c.position.tolist()
+        msg.velocity = c.velocity.tolist()
+        self._state_pub.publish(msg)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    logger = rclpy.logging.get_logger(NODE_NAME)
+    try:
+        node = MockJointTrajectoryController()
+    except ConfigError as exc:
+        logger.error(f"invalid configuration, not starting: {exc}")
+        rclpy.try_shutdown()
+        return 1
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
