@@ -10,7 +10,7 @@
 # C. Larsen, "Including a Collaborative Robot in Digital Twin Manufacturing Systems",
 # Chalmers MSc thesis 2019, Table 4 (8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72 rad/s^2,
 # the figures Drake adopted).
-residual_ik:
+/**/residual_ik:   # the residual_ik node in any namespace
   ros__parameters:
     robot_name: iiwa14
     base_frame: iiwa_link_0

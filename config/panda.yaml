@@ -13,7 +13,7 @@
 # q_max = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973) rad, q_min = -q_max
 # except joint 4 (-3.0718) and joint 6 (-0.0175); dq_max = 2.1750 rad/s (joints 1-4),
 # 2.6100 rad/s (5-7); ddq_max = (15, 7.5, 10, 12.5, 15, 20, 20) rad/s^2.
-residual_ik:
+/**/residual_ik:   # the residual_ik node in any namespace
   ros__parameters:
     robot_name: panda
     base_frame: panda_link0

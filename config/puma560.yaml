@@ -9,7 +9,7 @@
 # at hand: the values below are our choice (about 1 rad/s and 2 rad/s^2 on the arm joints,
 # twice that on the lighter wrist joints), plausible for the arm but not manufacturer data.
 # Lengths in metres, angles in radians.
-residual_ik:
+/**/residual_ik:   # the residual_ik node in any namespace
   ros__parameters:
     robot_name: puma560
     base_frame: base_link

@@ -3,7 +3,7 @@
 # offsets are not printed; the model below (standard DH, d = 0) reproduces the printed
 # theta(0) -> T7(0) pair of eqs. 42-43 to 3 decimals (see shared/notes/seed-notes.md).
 # Limits, velocities and accelerations are Table I's. Lengths are in the paper's units.
-residual_ik:
+/**/residual_ik:   # the residual_ik node in any namespace
   ros__parameters:
     robot_name: seed_7dof
     base_frame: base_link

@@ -9,7 +9,7 @@
 # base_frame is ROS's base_link (REP 103, x forward). UR's DH base frame (ROS link "base")
 # is base_link turned by pi about z, hence base_rpy; tool0 is the DH frame 6 (tool flange),
 # so this file gives exactly the same FK as config/urdf/ur5.urdf via ur5_urdf.yaml.
-residual_ik:
+/**/residual_ik:   # the residual_ik node in any namespace
   ros__parameters:
     robot_name: ur5
     base_frame: base_link

@@ -6,7 +6,7 @@
 # base_rpy), which test/test_urdf.py checks.
 # Joint limits and velocities are read from the URDF. URDF has no acceleration limit and UR
 # publishes none: 10 rad/s^2, as in ur5.yaml (our choice, see there).
-residual_ik:
+/**/residual_ik:   # the residual_ik node in any namespace
   ros__parameters:
     robot_name: ur5_urdf
     base_frame: base_link

@@ -7,7 +7,9 @@
 #   3. the ament/rosidl build tool wheels needed to generate the interface package
 #   4. the project's Python dependencies
 #   5. `pip install -e .` of the root package (console scripts residual-ik, residual_ik_node)
-#   6. ros2_residual_ik_interfaces (SolveIK.srv) built with CMake and installed into the venv
+#   6. interface packages built with CMake and installed into the venv: tf2_msgs (Jazzy's
+#      definitions, vendor/tf2_msgs; there is no tf2_msgs wheel), skipped when a tf2_msgs
+#      already imports, then ros2_residual_ik_interfaces (SolveIK.srv)
 #
 # Environment: VENV (default <repo>/.venv), PYTHON (default python3.11),
 #              SETUP_FORCE=1 to redo every step.
@@ -19,8 +21,6 @@ mkdir -p "$(dirname "$VENV")"
 VENV="$(cd "$(dirname "$VENV")" && pwd)/$(basename "$VENV")"  # absolute, for CMake
 PYTHON="${PYTHON:-python3.11}"
 STAMPS="$VENV/.setup-stamps"
-IFACE_SRC="$ROOT/ros2_residual_ik_interfaces"
-IFACE_BUILD="$ROOT/build/venv-cmake/ros2_residual_ik_interfaces"
 
 ROS_RUNTIME=(
   "ros-jazzy-rclpy[fastrtps]"
@@ -29,6 +29,9 @@ ROS_RUNTIME=(
   ros-jazzy-geometry-msgs
   ros-jazzy-sensor-msgs
   ros-jazzy-trajectory-msgs
+  ros-jazzy-diagnostic-msgs
+  ros-jazzy-visualization-msgs
+  ros-jazzy-lifecycle-msgs
 )
 # The wheels leave out some dependency declarations, so the whole ament_cmake / rosidl
 # family is listed, not only rosidl-default-generators.
@@ -144,38 +147,51 @@ else
   mark_done editable "$key"
 fi
 
-# 6. the interface package, CMake build installed into the venv prefix
-key=$(key_of "$VENV" "$(files_key ros2_residual_ik_interfaces/package.xml \
-  ros2_residual_ik_interfaces/CMakeLists.txt ros2_residual_ik_interfaces/srv/*.srv)" \
-  "$(cat "$STAMPS/ros-build" "$STAMPS/ros-runtime" 2>/dev/null)")
-if done_already interfaces "$key"; then
-  say "ros2_residual_ik_interfaces: up to date"
-else
-  say "building ros2_residual_ik_interfaces with CMake…"
-  t0=$SECONDS
-  rm -rf "$IFACE_BUILD"
-  log="$ROOT/build/venv-cmake/ros2_residual_ik_interfaces.log"
+# 6. interface packages, each a CMake build installed into the venv prefix
+build_interface() {  # build_interface NAME SOURCE_DIR IMPORT_CHECK
+  local name=$1 src=$2 check=$3
+  local build="$ROOT/build/venv-cmake/$name" log="$ROOT/build/venv-cmake/$name.log"
+  local key; key=$(key_of "$VENV" "$(cd "$src" && cat package.xml CMakeLists.txt \
+    $(find msg srv action -type f 2>/dev/null | sort) | sha256sum)" \
+    "$(cat "$STAMPS/ros-build" "$STAMPS/ros-runtime" 2>/dev/null)")
+  if done_already "iface-$name" "$key"; then
+    say "$name: up to date"
+    return
+  fi
+  say "building $name with CMake…"
+  local t0=$SECONDS
+  rm -rf "$build"
   mkdir -p "$(dirname "$log")"
   if ! (
       export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" AMENT_PREFIX_PATH="$VENV"
-      cmake -S "$IFACE_SRC" -B "$IFACE_BUILD" \
+      cmake -S "$src" -B "$build" \
         -DCMAKE_PREFIX_PATH="$VENV" -DCMAKE_INSTALL_PREFIX="$VENV" \
         -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF
-      cmake --build "$IFACE_BUILD" -j"$(nproc 2>/dev/null || echo 2)"
-      cmake --install "$IFACE_BUILD"
+      cmake --build "$build" -j"$(nproc 2>/dev/null || echo 2)"
+      cmake --install "$build"
     ) > "$log" 2>&1; then
     tail -n 40 "$log" >&2
-    say "interface build FAILED (full log: $log)" >&2
+    say "$name build FAILED (full log: $log)" >&2
     exit 1
   fi
-  if ! "$VENV/bin/python" -c "from ros2_residual_ik_interfaces.srv import SolveIK; SolveIK.Request()" \
-      >> "$log" 2>&1; then
+  if ! "$VENV/bin/python" -c "$check" >> "$log" 2>&1; then
     tail -n 20 "$log" >&2
-    say "ros2_residual_ik_interfaces was installed but does not import (log: $log)" >&2
+    say "$name was installed but does not import (log: $log)" >&2
     exit 1
   fi
-  mark_done interfaces "$key"
-  say "ros2_residual_ik_interfaces: built and installed ($((SECONDS - t0)) s)"
+  mark_done "iface-$name" "$key"
+  say "$name: built and installed ($((SECONDS - t0)) s)"
+}
+
+# tf2_msgs: only where no tf2_msgs exists yet (a stamp of ours counts as ours)
+if [[ -f "$STAMPS/iface-tf2_msgs" ]] || \
+    ! "$VENV/bin/python" -c "import tf2_msgs.msg" > /dev/null 2>&1; then
+  build_interface tf2_msgs "$ROOT/vendor/tf2_msgs" \
+    "from tf2_msgs.msg import TFMessage; TFMessage()"
+else
+  say "tf2_msgs: provided by the environment"
 fi
+build_interface ros2_residual_ik_interfaces "$ROOT/ros2_residual_ik_interfaces" \
+  "from ros2_residual_ik_interfaces.srv import SolveIK; SolveIK.Request()"
 
 say "environment ready: $VENV"

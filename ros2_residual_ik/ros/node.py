@@ -11,9 +11,14 @@ Interfaces (names relative to the node's namespace):
                                without urdf_path / robot_description parameter)
   publishes  joint_trajectory  trajectory_msgs/JointTrajectory (for joint_trajectory_controller)
   publishes  ~/stats           std_msgs/String, JSON counters once a second
+  publishes  /diagnostics      diagnostic_msgs/DiagnosticArray, the node's health
+  publishes  ~/markers         visualization_msgs/MarkerArray (markers.enabled)
+  subscribes /tf, /tf_static   tf2_msgs/TFMessage (tf.enabled; tf2_ros when installed)
 
 The node is glue: parameters come from ``parameters``, message conversions from
-``conversions``, IK from ``Solver`` and motion from ``plan_motion``.
+``conversions``, IK from ``Solver``, motion from ``plan_motion``, target frames from
+``tf`` (the core's FrameBuffer), health from ``diagnostics`` and RViz markers from
+``markers``.
 """
 from __future__ import annotations
 
@@ -23,11 +28,13 @@ import os
 import sys
 import threading
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -39,21 +46,28 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from ros2_residual_ik_interfaces.srv import SolveIK
 
 from ..config import config_dirs, robot_from_parameters
 from ..errors import (ConfigError, IKError, InvalidOptionError, InvalidSeedError,
                       InvalidTargetError)
+from ..frames import FrameTransformError
+from ..oracle import pose_errors
 from ..planning import PlanningError, plan_motion
 from ..robot import Robot
 from ..solver import MODES, Solver
-from . import parameters
+from . import diagnostics, parameters
 from .conversions import (fixed_frames_from_parameters, joint_trajectory, matrix_from_pose,
                           seed_from_joint_state, stamp_seconds)
+from .markers import answer_markers
+from .tf import create_transforms
 
 NODE_NAME = "residual_ik"
 Codes = SolveIK.Response
+CODE_NAMES = {getattr(Codes, n): n for n in dir(Codes)
+              if n.isupper() and isinstance(getattr(Codes, n), int)}
 
 # One mapping from the core's named errors to SolveIK error codes.
 ERROR_CODES = {InvalidTargetError: Codes.INVALID_GOAL_CONSTRAINTS,
@@ -119,7 +133,8 @@ class ResidualIKNode(Node):
         self._config_dirs = [Path(d) for d in config_dirs] + [
             Path(d) for d in _params_file_dirs(node_kwargs.get("cli_args") or [])]
         values = self._declare_parameters()
-        for spec in parameters.NODE_PARAMETERS + parameters.TRAJECTORY_PARAMETERS:
+        for spec in (parameters.NODE_PARAMETERS + parameters.INTERFACE_PARAMETERS
+                     + parameters.TRAJECTORY_PARAMETERS):
             error = spec.check(values[spec.name])
             if error:
                 raise ConfigError(error, spec.name)
@@ -166,6 +181,22 @@ class ResidualIKNode(Node):
             self.create_subscription(String, "robot_description", self._on_robot_description,
                                      latched, callback_group=state_group)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        # Target frames: tf2_ros, or /tf + /tf_static into the core's FrameBuffer.
+        self._transforms = (create_transforms(self, values["tf.cache_time"], state_group)
+                            if values["tf.enabled"] else None)
+        # Health on /diagnostics, as diagnostic_updater publishes it; the answers of each
+        # period are kept for it (error code, solve time).
+        self._answers = deque(maxlen=100_000)
+        self._answers_lock = threading.Lock()
+        self._diagnostics = diagnostics.Reporter(self.get_fully_qualified_name())
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._diagnostics_time = time.monotonic()
+        self.create_timer(values["diagnostics.period"], self._publish_diagnostics,
+                          callback_group=state_group)
+        # RViz markers of the latest answer, drawn at most 20 times a second.
+        self._outcome = None            # (target PoseStamped, q or None, code), not drawn
+        self._markers_pub = self.create_publisher(MarkerArray, "~/markers", 10)
+        self.create_timer(0.05, self._publish_markers, callback_group=state_group)
         # Teleop targets are solved on a worker thread of their own: the subscription only
         # files the latest target and wakes it, so a slow solve never holds up callbacks.
         self._pending = None            # (PoseStamped, receive time) of the latest target
@@ -296,10 +327,20 @@ class ResidualIKNode(Node):
             return T, note
         if frame in self._fixed_frames:
             return self._fixed_frames[frame] @ T, note
-        known = [robot.base_frame] + sorted(self._fixed_frames)
-        raise RequestError(Codes.FRAME_TRANSFORM_FAILURE,
-                           f"target frame {frame!r} is not the base frame; known frames: "
-                           f"{known} (no tf2 lookups)")
+        if self._transforms is None:
+            known = [robot.base_frame] + sorted(self._fixed_frames)
+            raise RequestError(Codes.FRAME_TRANSFORM_FAILURE,
+                               f"target frame {frame!r} is not the base frame or a fixed "
+                               f"frame ({known}), and tf lookups are off (tf.enabled)")
+        # The header stamp selects the time of the transform; 0 means the latest.
+        try:
+            base_from_frame = self._transforms.lookup(
+                robot.base_frame, frame, stamp_seconds(msg.header.stamp),
+                self._values["tf.transform_tolerance"])
+        except FrameTransformError as exc:
+            raise RequestError(Codes.FRAME_TRANSFORM_FAILURE, f"target frame {frame!r}: "
+                               f"{exc}") from None
+        return base_from_frame @ T, note
 
     # -- output ---------------------------------------------------------------------------
     def _publish(self, robot: Robot, traj) -> JointTrajectory:
@@ -336,6 +377,8 @@ class ResidualIKNode(Node):
                 done.set_result(self._serve(request, response))
             except BaseException as exc:  # _serve answers every error; keep the waiter
                 done.set_exception(exc)
+            else:   # after the answer is handed over: bookkeeping off the critical path
+                self._answered(request.target, response)
         self._service_worker.submit(work)
         return await done
 
@@ -449,7 +492,9 @@ class ResidualIKNode(Node):
                     self._follow(msg, received)
                 except IKError as exc:
                     raise request_error(exc) from None
+                self._outcome = (msg, self._last_goal, Codes.SUCCESS)
             except RequestError as exc:
+                self._outcome = (msg, None, exc.code)
                 self._count("targets_failed")
                 self.get_logger().warning(f"target_pose not followed: {exc}",
                                           throttle_duration_sec=1.0)
@@ -476,6 +521,64 @@ class ResidualIKNode(Node):
             self._publish(robot, plan.trajectory)
         self.last_target_lag = time.monotonic() - received
         self._count("targets_solved")
+
+    # -- diagnostics and markers ----------------------------------------------------------
+    def _answered(self, target: PoseStamped, response) -> None:
+        with self._answers_lock:
+            self._answers.append((int(response.error_code), float(response.solve_time)))
+        q = list(response.solution.position) or None
+        self._outcome = (target, q, int(response.error_code))
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        with self._answers_lock:
+            answers = list(self._answers)
+            self._answers.clear()
+        window = diagnostics.Window(now - self._diagnostics_time, answers)
+        self._diagnostics_time = now
+        robot = self._robot
+        state = self._state
+        if state is not None:
+            _, age, missing = state.snapshot(now)
+        else:
+            age, missing = math.inf, []
+        v = self._values
+        thresholds = diagnostics.Thresholds(
+            failure_ratio_warn=v["diagnostics.failure_ratio_warn"],
+            teleop_lag_warn=v["diagnostics.teleop_lag_warn"],
+            teleop_lag_error=v["diagnostics.teleop_lag_error"],
+            joint_state_timeout=v["joint_state_timeout"])
+        tf = self._transforms
+        frames = {"tf": tf.backend if tf is not None else "off (tf.enabled false)",
+                  "fixed frames": ", ".join(sorted(self._fixed_frames)),
+                  "tf frames": len(tf.frames()) if tf is not None else 0,
+                  "transform_tolerance [s]": v["tf.transform_tolerance"]}
+        msg = self._diagnostics.report(
+            stamp=self.get_clock().now().to_msg(),
+            hardware_id=v["diagnostics.hardware_id"] or (robot.name if robot else ""),
+            robot=robot, window=window, stats=self.stats(), joint_state=(age, missing),
+            lag=self.last_target_lag, thresholds=thresholds, frames=frames)
+        self._diagnostics_pub.publish(msg)
+
+    def _publish_markers(self) -> None:
+        outcome, self._outcome = self._outcome, None
+        robot = self._robot
+        if outcome is None or robot is None or not self._values["markers.enabled"]:
+            return
+        target_msg, q, code = outcome
+        try:
+            target, _ = self._target(robot, target_msg)
+        except (RequestError, IKError):
+            target = None
+        reached = robot.fk(np.asarray(q, dtype=float)) \
+            if q is not None and len(q) == robot.n else None
+        label = CODE_NAMES.get(code, str(code))
+        if target is not None and reached is not None:
+            dp, dr = pose_errors(target, reached)
+            label += f": {dp:.2g} m, {dr:.2g} rad"
+        self._markers_pub.publish(answer_markers(
+            robot.base_frame, self.get_clock().now().to_msg(), code, label, target, reached,
+            self._values["markers.scale"]))
 
     def destroy_node(self):
         with self._wake:

@@ -88,6 +88,29 @@ NODE_PARAMETERS = [
                   "change reloads the robot", text),
 ]
 
+# tf lookups, /diagnostics and RViz markers (README "Frames", "Diagnostics", "Markers")
+INTERFACE_PARAMETERS = [
+    ParameterSpec("tf.enabled", True, "look target frames up in the tf tree (/tf and "
+                  "/tf_static; tf2_ros when it is installed)", boolean, read_only=True),
+    ParameterSpec("tf.cache_time", 10.0, "how long [s] transforms are kept for lookups "
+                  "at past stamps", positive, read_only=True),
+    ParameterSpec("tf.transform_tolerance", 0.1, "a target stamped up to this [s] outside "
+                  "the buffered transforms uses the nearest one", non_negative),
+    ParameterSpec("diagnostics.period", 1.0, "period [s] of the statuses on /diagnostics",
+                  positive, read_only=True),
+    ParameterSpec("diagnostics.hardware_id", "", "hardware_id of the statuses (empty: "
+                  "the robot's name)", text),
+    ParameterSpec("diagnostics.failure_ratio_warn", 0.5, "IK solver WARN when this "
+                  "fraction of a period's requests fails", fraction),
+    ParameterSpec("diagnostics.teleop_lag_warn", 0.05, "teleop WARN above this lag [s] "
+                  "from target to published trajectory", positive),
+    ParameterSpec("diagnostics.teleop_lag_error", 0.25, "teleop ERROR above this lag [s]",
+                  positive),
+    ParameterSpec("markers.enabled", False, "publish RViz markers of each answer on "
+                  "~/markers", boolean),
+    ParameterSpec("markers.scale", 0.1, "length [m] of the marker arrows", positive),
+]
+
 _TRAJECTORY_TEXT = {
     "sample_period": ("trajectory sample period [s]", positive),
     "velocity_scaling": ("fraction of max_velocity to use", fraction),
@@ -138,7 +161,8 @@ SOLVER_PARAMETERS = [
                   _SOLVER_TEXT.get(f.name, "solver setting (README: Options)"), anything)
     for f in fields(Settings) if f.default is not None and f.name != "history"]
 
-SPECS = {s.name: s for s in NODE_PARAMETERS + TRAJECTORY_PARAMETERS + SOLVER_PARAMETERS}
+SPECS = {s.name: s for s in NODE_PARAMETERS + INTERFACE_PARAMETERS + TRAJECTORY_PARAMETERS
+         + SOLVER_PARAMETERS}
 RUNTIME = {"use_sim_time"}   # rclpy's own, changeable
 
 

@@ -1,0 +1,192 @@
+"""The node's health as diagnostic_msgs/DiagnosticArray, the way diagnostic_updater
+publishes it: one DiagnosticStatus per task, named "<node>: <task>", with the hardware id
+and key/value pairs, once a period on /diagnostics.
+
+Tasks and levels (thresholds are ``diagnostics.*`` parameters, README "Diagnostics"):
+
+  IK solver    ERROR no robot model, or an internal error (FAILURE) in the period;
+               WARN  at least ``failure_ratio_warn`` of the period's requests failed;
+               OK    otherwise.
+  joint states WARN  a joint never received, or the state older than joint_state_timeout
+                     (requests then need a seed); OK otherwise.
+  teleop       ERROR targets arrived in the period but none was followed, or the last
+                     lag (receipt -> trajectory published) above ``teleop_lag_error``;
+               WARN  a target dropped as stale or not followed in the period, more than
+                     half superseded, or the last lag above ``teleop_lag_warn``;
+               OK    otherwise (idle included).
+  frames       WARN  a request in the period answered FRAME_TRANSFORM_FAILURE; OK
+                     otherwise.
+
+The level logic is plain functions of numbers (``*_level``), tested without DDS.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", DiagnosticStatus.STALE: "STALE"}
+
+# SolveIK error codes (MoveItErrorCodes values), to keep this module free of the
+# interface package
+SUCCESS, FAILURE, FRAME_TRANSFORM_FAILURE = 1, 99999, -21
+
+
+@dataclass
+class Thresholds:
+    failure_ratio_warn: float = 0.5
+    teleop_lag_warn: float = 0.05
+    teleop_lag_error: float = 0.25
+    joint_state_timeout: float = 1.0
+
+
+@dataclass
+class Window:
+    """What happened during one diagnostics period."""
+
+    seconds: float
+    answers: list = field(default_factory=list)   # (error_code, solve_time) per request
+    targets: dict = field(default_factory=dict)   # teleop counter deltas
+
+    def codes(self) -> dict:
+        counts: dict = {}
+        for code, _ in self.answers:
+            counts[code] = counts.get(code, 0) + 1
+        return counts
+
+
+def solver_level(has_robot: bool, window: Window, t: Thresholds) -> tuple[bytes, str]:
+    if not has_robot:
+        return ERROR, "no robot model (waiting for robot_description)"
+    codes = window.codes()
+    n = len(window.answers)
+    if codes.get(FAILURE):
+        return ERROR, f"{codes[FAILURE]} internal error(s) in the last {window.seconds:.1f} s"
+    failed = n - codes.get(SUCCESS, 0)
+    if n and failed / n >= t.failure_ratio_warn:
+        return WARN, f"{failed} of {n} requests failed in the last {window.seconds:.1f} s"
+    if n:
+        return OK, f"{n} requests, {failed} failed"
+    return OK, "ready"
+
+
+def joint_state_level(age: float, missing: list, t: Thresholds) -> tuple[bytes, str]:
+    if missing:
+        return WARN, f"no joint state yet for {missing}; requests need a seed"
+    if t.joint_state_timeout > 0 and age > t.joint_state_timeout:
+        return WARN, (f"joint state is stale: {age:.3f} s old (joint_state_timeout "
+                      f"{t.joint_state_timeout:g} s); requests need a seed")
+    return OK, f"{age:.3f} s old"
+
+
+def teleop_level(delta: dict, lag: Optional[float], t: Thresholds) -> tuple[bytes, str]:
+    received = delta.get("targets_received", 0)
+    solved = delta.get("targets_solved", 0)
+    stale = delta.get("targets_stale", 0)
+    failed = delta.get("targets_failed", 0)
+    superseded = delta.get("targets_superseded", 0)
+    if received == 0 and solved == 0:
+        return OK, "idle"
+    if solved == 0:
+        return ERROR, (f"none of {received} targets followed ({stale} stale, {failed} "
+                       f"failed, {superseded} superseded)")
+    lag_ms = f"{lag * 1e3:.1f} ms" if lag is not None else "n/a"
+    if lag is not None and lag > t.teleop_lag_error:
+        return ERROR, f"teleop lag {lag_ms} > {t.teleop_lag_error * 1e3:g} ms"
+    if stale or failed:
+        return WARN, f"{stale} targets dropped as stale, {failed} not followed"
+    if superseded > received / 2:
+        return WARN, f"{superseded} of {received} targets superseded (solver falls behind)"
+    if lag is not None and lag > t.teleop_lag_warn:
+        return WARN, f"teleop lag {lag_ms} > {t.teleop_lag_warn * 1e3:g} ms"
+    return OK, f"following: {solved} targets, lag {lag_ms}"
+
+
+def frames_level(window: Window) -> tuple[bytes, str]:
+    failures = window.codes().get(FRAME_TRANSFORM_FAILURE, 0)
+    if failures:
+        return WARN, f"{failures} request(s) with a target frame that could not be resolved"
+    return OK, "ok"
+
+
+def _kv(values: dict) -> list:
+    out = []
+    for key, value in values.items():
+        if isinstance(value, float):
+            text = f"{value:.6g}" if math.isfinite(value) else str(value)
+        else:
+            text = str(value)
+        out.append(KeyValue(key=key, value=text))
+    return out
+
+
+def _status(name: str, hardware_id: str, level_message: tuple, values: dict):
+    level, message = level_message
+    return DiagnosticStatus(level=level, name=name, message=message,
+                            hardware_id=hardware_id, values=_kv(values))
+
+
+class Reporter:
+    """Builds one DiagnosticArray per period from the node's counters; it remembers the
+    previous counters to report what happened in the period."""
+
+    TELEOP_COUNTERS = ("targets_received", "targets_solved", "targets_superseded", "targets_stale",
+             "targets_failed")
+
+    def __init__(self, node_name: str):
+        self.prefix = node_name.lstrip("/")
+        self._last_counts: dict = {}
+
+    def report(self, *, stamp, hardware_id: str, robot, window: Window, stats: dict,
+               joint_state: tuple, lag: Optional[float], thresholds: Thresholds,
+               frames: dict) -> DiagnosticArray:
+        delta = {k: stats.get(k, 0) - self._last_counts.get(k, 0) for k in self.TELEOP_COUNTERS}
+        self._last_counts = {k: stats.get(k, 0) for k in self.TELEOP_COUNTERS}
+        seconds = max(window.seconds, 1e-9)
+        times = np.array([s for _, s in window.answers], dtype=float) * 1e3
+        codes = window.codes()
+        solver_values = {
+            "robot": robot.name if robot else "",
+            "joints": robot.n if robot else 0,
+            "base_frame": robot.base_frame if robot else "",
+            "tip_frame": robot.tip_frame if robot else "",
+            "requests in period": len(window.answers),
+            "request rate [Hz]": len(window.answers) / seconds,
+            "requests solved in period": codes.get(SUCCESS, 0),
+            "requests failed in period": len(window.answers) - codes.get(SUCCESS, 0),
+            "error codes in period": ", ".join(f"{c}: {k}" for c, k in sorted(codes.items())),
+            "solve time median [ms]": float(np.median(times)) if times.size else math.nan,
+            "solve time max [ms]": float(np.max(times)) if times.size else math.nan,
+            "service calls (total)": stats.get("service_calls", 0),
+            "trajectories published (total)": stats.get("trajectories_published", 0),
+        }
+        q_age, missing = joint_state
+        state_values = {"age [s]": q_age, "missing joints": ", ".join(missing),
+                        "joint_state_timeout [s]": thresholds.joint_state_timeout}
+        teleop_values = {
+            "targets in period": delta["targets_received"],
+            "target rate [Hz]": delta["targets_received"] / seconds,
+            "followed in period": delta["targets_solved"],
+            "superseded in period": delta["targets_superseded"],
+            "dropped stale in period": delta["targets_stale"],
+            "not followed in period": delta["targets_failed"],
+            "last lag [ms]": lag * 1e3 if lag is not None else math.nan,
+            **{f"{k} (total)": stats.get(k, 0) for k in self.TELEOP_COUNTERS},
+        }
+        name = self.prefix
+        statuses = [
+            _status(f"{name}: IK solver", hardware_id,
+                    solver_level(robot is not None, window, thresholds), solver_values),
+            _status(f"{name}: joint states", hardware_id,
+                    joint_state_level(q_age, missing, thresholds), state_values),
+            _status(f"{name}: teleop", hardware_id,
+                    teleop_level(delta, lag, thresholds), teleop_values),
+            _status(f"{name}: frames", hardware_id, frames_level(window), frames),
+        ]
+        msg = DiagnosticArray(status=statuses)
+        msg.header.stamp = stamp
+        return msg

@@ -1,0 +1,78 @@
+"""RViz markers of an IK answer (visualization_msgs/MarkerArray on ~/markers): the target
+pose, the reached tip pose, the error between them and a text, coloured by the answer's
+error code. Every marker is in the robot's base frame, in namespace ``residual_ik``, and
+is replaced by the next answer's."""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+from geometry_msgs.msg import Point
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..transforms import matrix_to_pose
+
+NAMESPACE = "residual_ik"
+TARGET, REACHED, ERROR_LINE, TEXT = range(4)
+SUCCESS, NO_IK_SOLUTION = 1, -31
+
+COLOURS = {"success": (0.1, 0.8, 0.2), "no_solution": (1.0, 0.55, 0.0),
+           "refused": (0.9, 0.1, 0.1)}
+
+
+def colour_of(code: int, alpha: float = 1.0) -> ColorRGBA:
+    """Green for SUCCESS, orange for NO_IK_SOLUTION, red for every other code."""
+    key = "success" if code == SUCCESS else "no_solution" if code == NO_IK_SOLUTION \
+        else "refused"
+    r, g, b = COLOURS[key]
+    return ColorRGBA(r=r, g=g, b=b, a=alpha)
+
+
+def _set_pose(marker: Marker, T: np.ndarray) -> None:
+    position, quat = matrix_to_pose(T)
+    p, o = marker.pose.position, marker.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in position)
+    o.x, o.y, o.z, o.w = (float(v) for v in quat)
+
+
+def answer_markers(frame: str, stamp, code: int, label: str, target: Optional[np.ndarray],
+                   reached: Optional[np.ndarray], scale: float = 0.1) -> MarkerArray:
+    """Markers of one answer. ``target`` and ``reached`` are 4x4 poses in ``frame`` (None
+    when unknown: that marker is deleted). The arrows point along each pose's x axis."""
+    out = MarkerArray()
+
+    def marker(mid: int, kind: int) -> Marker:
+        m = Marker()
+        m.header.frame_id = frame
+        m.header.stamp = stamp
+        m.ns, m.id, m.type, m.action = NAMESPACE, mid, kind, Marker.ADD
+        m.pose.orientation.w = 1.0
+        out.markers.append(m)
+        return m
+
+    for mid, T, alpha in ((TARGET, target, 1.0), (REACHED, reached, 0.5)):
+        m = marker(mid, Marker.ARROW)
+        if T is None:
+            m.action = Marker.DELETE
+            continue
+        _set_pose(m, T)
+        m.scale.x, m.scale.y, m.scale.z = scale, 0.12 * scale, 0.12 * scale
+        m.color = colour_of(code, alpha)
+    line = marker(ERROR_LINE, Marker.LINE_LIST)
+    if target is None or reached is None:
+        line.action = Marker.DELETE
+    else:
+        line.points = [Point(x=float(a), y=float(b), z=float(c))
+                       for a, b, c in (reached[:3, 3], target[:3, 3])]
+        line.scale.x = 0.02 * scale
+        line.color = colour_of(code)
+    text = marker(TEXT, Marker.TEXT_VIEW_FACING)
+    anchor = target if target is not None else reached
+    if anchor is not None:
+        text.pose.position.x, text.pose.position.y, text.pose.position.z = (
+            float(anchor[0, 3]), float(anchor[1, 3]), float(anchor[2, 3] + 0.6 * scale))
+    text.scale.z = 0.3 * scale
+    text.color = colour_of(code)
+    text.text = label
+    return out
