@@ -17,12 +17,16 @@ tf2_msgs = pytest.importorskip("tf2_msgs.msg", reason="tf2_msgs not built "
                                "(scripts/setup_env.sh)")
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from geometry_msgs.msg import TransformStamped  # noqa: E402
+from geometry_msgs.msg import PoseStamped, TransformStamped  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
+from ros2_residual_ik import load_robot  # noqa: E402
 from ros2_residual_ik.oracle import pose_errors  # noqa: E402
 from ros2_residual_ik.ros.conversions import pose_stamped_from_matrix  # noqa: E402
 from ros2_residual_ik.ros.node import ResidualIKNode  # noqa: E402
@@ -431,3 +435,101 @@ def test_two_robots_in_two_namespaces_side_by_side(context, tmp_path):
     finally:
         left.close()
         right.close()
+
+
+# -- managed lifecycle ----------------------------------------------------------------------
+
+def test_managed_node_transitions_by_lifecycle_services(context):
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    from ros2_residual_ik.ros.node import ManagedResidualIKNode
+    node = ManagedResidualIKNode(context=context, namespace="/managed",
+                                 cli_args=["--ros-args", "--params-file", CONFIG])
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    client = rclpy.create_node("lifecycle_test_client", context=context)
+    client_executor = SingleThreadedExecutor(context=context)
+    client_executor.add_node(client)
+    threads = [threading.Thread(target=e.spin, daemon=True) for e in (executor,
+                                                                         client_executor)]
+    for t in threads:
+        t.start()
+    change = client.create_client(ChangeState, "/managed/residual_ik/change_state")
+    get = client.create_client(GetState, "/managed/residual_ik/get_state")
+    solve = client.create_client(SolveIK, "/managed/solve_ik")
+    js_pub = client.create_publisher(JointState, "/managed/joint_states", 10)
+    target_pub = client.create_publisher(PoseStamped, "/managed/target_pose", 10)
+    names = load_robot(CONFIG).joint_names
+    trajectories = []
+    client.create_subscription(JointTrajectory, "/managed/joint_trajectory",
+                               trajectories.append, 10)
+
+    def call(cli, request):
+        assert cli.wait_for_service(timeout_sec=10.0)
+        done = threading.Event()
+        future = cli.call_async(request)
+        future.add_done_callback(lambda _: done.set())
+        assert done.wait(30.0)
+        return future.result()
+
+    def transition(tid):
+        return call(change, ChangeState.Request(transition=Transition(id=tid))).success
+
+    def state():
+        return call(get, GetState.Request()).current_state.id
+
+    def service_up():
+        return bool(client.get_service_names_and_types_by_node("residual_ik", "/managed")
+                    and any(n == "/managed/solve_ik" for n, _ in
+                            client.get_service_names_and_types_by_node("residual_ik",
+                                                                       "/managed")))
+
+    def publish_state(q):
+        msg = JointState(name=names, position=[float(v) for v in q])
+        js_pub.publish(msg)
+
+    try:
+        assert state() == State.PRIMARY_STATE_UNCONFIGURED
+        assert node._robot is None and not service_up()
+        assert transition(Transition.TRANSITION_CONFIGURE)
+        assert state() == State.PRIMARY_STATE_INACTIVE
+        assert node._robot is not None and node._robot.name == "seed_7dof"
+        assert not service_up()                     # inactive: no service yet
+        # inactive, the joint state is taken in already
+        assert wait_for(lambda: (publish_state(Q_HOME), time.sleep(0.02),
+                                 not node._state.snapshot(time.monotonic())[2])[-1], 10.0)
+        assert transition(Transition.TRANSITION_ACTIVATE)
+        assert state() == State.PRIMARY_STATE_ACTIVE
+        T = goal(node._robot)
+        res = call(solve, request_for(T))           # seeded from the joint state
+        assert_good_solution(node._robot, res, T)
+        target_pub.publish(pose_stamped_from_matrix(T, "base_link"))
+        publish_state(Q_HOME)
+        assert wait_for(lambda: len(trajectories) >= 1, 10.0)
+        assert transition(Transition.TRANSITION_DEACTIVATE)
+        assert state() == State.PRIMARY_STATE_INACTIVE
+        assert wait_for(lambda: not service_up(), 5.0)
+        n = len(trajectories)
+        for _ in range(5):                          # teleop is off
+            target_pub.publish(pose_stamped_from_matrix(T, "base_link"))
+            time.sleep(0.05)
+        time.sleep(0.3)
+        assert len(trajectories) == n
+        assert node._robot is not None              # state kept
+        assert transition(Transition.TRANSITION_ACTIVATE)
+        assert call(solve, request_for(T, seed=Q_HOME)).success
+        assert transition(Transition.TRANSITION_DEACTIVATE)
+        assert transition(Transition.TRANSITION_CLEANUP)
+        assert state() == State.PRIMARY_STATE_UNCONFIGURED and node._robot is None
+    finally:
+        for e in (executor, client_executor):
+            e.shutdown()
+        client.destroy_node()
+        node.destroy_node()
+
+
+def test_lifecycle_flag_is_read_from_the_programs_own_arguments():
+    from ros2_residual_ik.ros.node import _managed
+    assert _managed(["residual_ik_node", "--lifecycle", "--ros-args", "-r", "__ns:=/a"])
+    assert not _managed(["residual_ik_node", "--ros-args", "-p", "x:=--lifecycle"])
+    assert not _managed(["residual_ik_node"])

@@ -39,6 +39,7 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
@@ -128,6 +129,8 @@ class JointStateCache:
 class ResidualIKNode(Node):
     """Solves SolveIK requests and teleop targets with the residual-based IK core."""
 
+    MANAGED = False     # ManagedResidualIKNode: configured and activated by a manager
+
     def __init__(self, config_dirs=(), **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
         self._config_dirs = [Path(d) for d in config_dirs] + [
@@ -150,53 +153,25 @@ class ResidualIKNode(Node):
         self._last_goal = None          # end of the last published trajectory
         self._motion_end = -math.inf    # monotonic time that trajectory ends
         self.last_target_lag = None     # receive -> publish of the last teleop target [s]
-
-        if values.get("kinematics") is None and values.get("robot_description"):
-            values["kinematics"] = "urdf"
-        is_urdf = values.get("kinematics") == "urdf"
-        if not (is_urdf and not values.get("robot_description")
-                and not values.get("urdf_path")):
-            self._set_solver(self._build_solver(values))
-        self._fixed_frames = fixed_frames_from_parameters(
-            values.get("fixed_frames.names", []), values.get("fixed_frames.poses", []))
-
-        state_group = MutuallyExclusiveCallbackGroup()
+        self._fixed_frames: dict = {}
+        self._configured = False
+        self._transforms = None         # tf lookups (tf.enabled), made by _configure
+        self._inputs: list = []         # what _configure creates, _cleanup destroys
+        self._outputs: list = []        # what _activate creates, _deactivate destroys
+        self._state_group = MutuallyExclusiveCallbackGroup()
         # Reentrant: requests are taken while one is being solved (the service worker
         # orders them); a busy exclusive group made rclpy's executor spin on it.
-        service_group = ReentrantCallbackGroup()
-        self.create_subscription(JointState, "joint_states", self._on_joint_state,
-                                 qos_profile_sensor_data, callback_group=state_group)
-        self.create_subscription(PoseStamped, "target_pose", self._on_target,
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT),
-                                 callback_group=MutuallyExclusiveCallbackGroup())
-        self._trajectory_pub = self.create_publisher(JointTrajectory, "joint_trajectory", 10)
-        self._stats_pub = self.create_publisher(String, "~/stats", 10)
-        self.create_timer(1.0, self._publish_stats, callback_group=state_group)
+        self._service_group = ReentrantCallbackGroup()
         self._service_worker = ThreadPoolExecutor(max_workers=1,
                                                   thread_name_prefix="residual_ik_service")
-        self.create_service(SolveIK, "solve_ik", self._on_solve, callback_group=service_group)
-        if is_urdf:
-            latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                                 reliability=ReliabilityPolicy.RELIABLE)
-            self.create_subscription(String, "robot_description", self._on_robot_description,
-                                     latched, callback_group=state_group)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        # Target frames: tf2_ros, or /tf + /tf_static into the core's FrameBuffer.
-        self._transforms = (create_transforms(self, values["tf.cache_time"], state_group)
-                            if values["tf.enabled"] else None)
         # Health on /diagnostics, as diagnostic_updater publishes it; the answers of each
         # period are kept for it (error code, solve time).
         self._answers = deque(maxlen=100_000)
         self._answers_lock = threading.Lock()
         self._diagnostics = diagnostics.Reporter(self.get_fully_qualified_name())
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._diagnostics_time = time.monotonic()
-        self.create_timer(values["diagnostics.period"], self._publish_diagnostics,
-                          callback_group=state_group)
-        # RViz markers of the latest answer, drawn at most 20 times a second.
         self._outcome = None            # (target PoseStamped, q or None, code), not drawn
-        self._markers_pub = self.create_publisher(MarkerArray, "~/markers", 10)
-        self.create_timer(0.05, self._publish_markers, callback_group=state_group)
         # Teleop targets are solved on a worker thread of their own: the subscription only
         # files the latest target and wakes it, so a slow solve never holds up callbacks.
         self._pending = None            # (PoseStamped, receive time) of the latest target
@@ -205,8 +180,92 @@ class ResidualIKNode(Node):
         self._worker = threading.Thread(target=self._teleop_work, name="residual_ik_teleop",
                                         daemon=True)
         self._worker.start()
+        if not self.MANAGED:            # a managed node waits for configure and activate
+            self._configure()
+            self._activate()
+
+    # -- phases (a managed node's lifecycle transitions; a plain node runs both at once) ---
+    def _configure(self) -> None:
+        """Load the robot and the solver (warmed up), open the inputs (joint_states,
+        robot_description for a URDF robot without one, tf) and the publishers. Raises
+        ConfigError."""
+        values = self._values
+        if values.get("kinematics") is None and values.get("robot_description"):
+            values["kinematics"] = "urdf"
+        is_urdf = values.get("kinematics") == "urdf"
+        if not (is_urdf and not values.get("robot_description")
+                and not values.get("urdf_path")):
+            self._set_solver(self._build_solver(values))
+        self._fixed_frames = fixed_frames_from_parameters(
+            values.get("fixed_frames.names", []), values.get("fixed_frames.poses", []))
+        group = self._state_group
+        self._inputs.append(self.create_subscription(
+            JointState, "joint_states", self._on_joint_state, qos_profile_sensor_data,
+            callback_group=group))
+        if is_urdf:
+            latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                                 reliability=ReliabilityPolicy.RELIABLE)
+            self._inputs.append(self.create_subscription(
+                String, "robot_description", self._on_robot_description, latched,
+                callback_group=group))
+        # Publishers live from configure to cleanup; while inactive nothing publishes.
+        self._trajectory_pub = self.create_publisher(JointTrajectory, "joint_trajectory", 10)
+        self._stats_pub = self.create_publisher(String, "~/stats", 10)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._markers_pub = self.create_publisher(MarkerArray, "~/markers", 10)
+        self._inputs += [self._trajectory_pub, self._stats_pub, self._diagnostics_pub,
+                         self._markers_pub]
+        # Target frames: tf2_ros, or /tf + /tf_static into the core's FrameBuffer.
+        if values["tf.enabled"]:
+            self._transforms = create_transforms(self, values["tf.cache_time"], group)
+        self._configured = True
         if self._solver is None:
             self.get_logger().info("waiting for the URDF on robot_description")
+
+    def _activate(self) -> None:
+        """Open the service and the teleop input, and start the periodic outputs."""
+        group = self._state_group
+        self._outputs += [
+            self.create_timer(1.0, self._publish_stats, callback_group=group),
+            self.create_timer(self._values["diagnostics.period"], self._publish_diagnostics,
+                              callback_group=group),
+            # RViz markers of the latest answer, drawn at most 20 times a second
+            self.create_timer(0.05, self._publish_markers, callback_group=group),
+            self.create_subscription(
+                PoseStamped, "target_pose", self._on_target,
+                QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT),
+                callback_group=MutuallyExclusiveCallbackGroup()),
+            self.create_service(SolveIK, "solve_ik", self._on_solve,
+                                callback_group=self._service_group)]
+
+    def _deactivate(self) -> None:
+        """Close what _activate opened and drop a pending teleop target; the robot, the
+        solver and the joint state stay."""
+        with self._solve_lock:          # a solve in flight publishes first
+            for entity in self._outputs:
+                self._destroy(entity)
+            self._outputs.clear()
+            with self._wake:
+                self._pending = None
+            self._last_goal, self._motion_end = None, -math.inf
+
+    def _cleanup(self) -> None:
+        """Back to unconfigured: close the inputs and drop the robot and the state."""
+        self._deactivate()
+        with self._solve_lock:
+            for entity in self._inputs:
+                self._destroy(entity)
+            self._inputs.clear()
+            if self._transforms is not None:
+                self._transforms.close()
+                self._transforms = None
+            self._solver, self._state = None, None
+            self._configured = False
+
+    def _destroy(self, entity) -> None:
+        kind = type(entity).__name__
+        {"Publisher": self.destroy_publisher, "Subscription": self.destroy_subscription,
+         "Service": self.destroy_service, "Timer": self.destroy_timer}[kind](entity)
 
     @property
     def _robot(self) -> Robot | None:
@@ -278,6 +337,10 @@ class ResidualIKNode(Node):
             if error:
                 return SetParametersResult(successful=False, reason=error)
             values[p.name] = value
+        if not self._configured:        # a managed node checks them when configured
+            self._values = values
+            self._planning = parameters.planning_settings(values)
+            return SetParametersResult(successful=True)
         # A new Solver is the validation of the solver settings (and of a new URDF).
         try:
             if values.get("robot_description") != self._values.get("robot_description"):
@@ -590,6 +653,52 @@ class ResidualIKNode(Node):
         return super().destroy_node()
 
 
+class ManagedResidualIKNode(ResidualIKNode, LifecycleNode):
+    """The node as a managed (lifecycle) node, as Nav2's servers are. It starts
+    unconfigured; ``configure`` loads the robot and warms the solver up and opens the
+    inputs (joint_states, tf), ``activate`` opens solve_ik, target_pose and the periodic
+    outputs, ``deactivate`` closes those again (teleop stops, the robot and the joint
+    state stay), ``cleanup`` and ``shutdown`` drop the robot."""
+
+    MANAGED = True
+
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except IKError as exc:
+            self.get_logger().error(f"configure failed: {exc}")
+            self._cleanup()
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        self._activate()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._deactivate()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+
+def _managed(args) -> bool:
+    """``--lifecycle`` among the program's own arguments (before ``--ros-args``)."""
+    args = list(args)
+    own = args[:args.index("--ros-args")] if "--ros-args" in args else args
+    return "--lifecycle" in own
+
+
 def _params_file_dirs(args) -> list[str]:
     """Directories of the --params-file arguments, where relative urdf_path values live."""
     return [os.path.dirname(os.path.abspath(args[i + 1])) for i, a in enumerate(args)
@@ -603,8 +712,10 @@ def main(args=None) -> int:
         print(f"[{NODE_NAME}] cannot initialise ROS: {exc}", file=sys.stderr)
         return 2
     logger = rclpy.logging.get_logger(NODE_NAME)
+    argv = args if args is not None else sys.argv
+    kind = ManagedResidualIKNode if _managed(argv) else ResidualIKNode
     try:
-        node = ResidualIKNode(config_dirs=_params_file_dirs(args or sys.argv))
+        node = kind(config_dirs=_params_file_dirs(argv))
     except ConfigError as exc:
         logger.error(f"invalid configuration, not starting: {exc}")
         rclpy.try_shutdown()
@@ -620,6 +731,8 @@ def main(args=None) -> int:
     # it is faster than rclpy's MultiThreadedExecutor (bench/node_bench.py).
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    if kind.MANAGED:
+        logger.info("managed node: waiting for the configure and activate transitions")
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

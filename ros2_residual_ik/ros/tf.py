@@ -67,6 +67,12 @@ class TopicTransforms:
                tolerance: float) -> np.ndarray:
         return self.buffer.lookup(target, source, time, tolerance)
 
+    def close(self) -> None:
+        for sub in self._subs:
+            self._node.destroy_subscription(sub)
+        self._subs = []
+        self.buffer.clear()
+
     def frames(self) -> list[str]:
         return self.buffer.frames()
 
@@ -115,6 +121,10 @@ class Tf2RosTransforms:
             raise FrameTransformError(target, source, str(exc)) from None
         t, r = ts.transform.translation, ts.transform.rotation
         return pose_to_matrix([t.x, t.y, t.z], [r.x, r.y, r.z, r.w])
+
+    def close(self) -> None:
+        self.listener.unregister()
+        self.buffer.clear()
 
     def frames(self) -> list[str]:
         import yaml
