@@ -437,8 +437,8 @@ def _add_target_args(p):
     p.add_argument("--target", metavar='"x y z qx qy qz qw"',
                    help="target pose: position and quaternion (ROS order x y z w)")
     p.add_argument("--frame", default=None,
-                   help="frame of the target (default base_link; the node supports only "
-                        "the robot's base frame for now)")
+                   help="frame of the target: the base frame, a fixed frame or any tf "
+                        "frame (default base_link)")
     p.add_argument("--position-only", action="store_true",
                    help="ignore the orientation (then --target may be just \"x y z\")")
 

@@ -207,3 +207,34 @@ def solver_options(values: dict) -> dict:
 def planning_settings(values: dict) -> PlanningSettings:
     return PlanningSettings(**{f.name: values[f"trajectory.{f.name}"]
                                for f in fields(PlanningSettings)})
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, bool):
+        return "`true`" if value else "`false`"
+    if isinstance(value, str):
+        return f'`"{value}"`' if value == "" else f"`{value}`"
+    if isinstance(value, (list, tuple)):
+        return "`[" + ", ".join(str(v) for v in value) + "]`"
+    return f"`{value:g}`" if isinstance(value, float) else f"`{value}`"
+
+
+def markdown_table() -> str:
+    """The README's parameter table, one row per declared parameter of this table
+    (``python -m ros2_residual_ik.ros.parameters`` prints it)."""
+    rows = ["| parameter | default | allowed | changeable at runtime | description |",
+            "|---|---|---|---|---|"]
+    for spec in NODE_PARAMETERS + INTERFACE_PARAMETERS + TRAJECTORY_PARAMETERS + \
+            SOLVER_PARAMETERS:
+        allowed = CONSTRAINTS.get(spec.check, "") or ("checked by the solver"
+                                                     if spec.name.startswith("solver.")
+                                                     else "")
+        allowed = allowed.replace(" | ", " or ")
+        rows.append(f"| `{spec.name}` | {_cell(spec.default)} | {allowed} | "
+                    f"{'no (start-up)' if spec.read_only else 'yes'} | "
+                    f"{spec.description.replace('|', '/')} |")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    print(markdown_table())
