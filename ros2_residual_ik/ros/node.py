@@ -178,8 +178,7 @@ class ResidualIKNode(Node):
         self._wake = threading.Condition()
         self._stopping = False
         self._worker = threading.Thread(target=self._teleop_work, name="residual_ik_teleop",
-                                        daemon=True)
-        self._worker.start()
+                                        daemon=True)     # started by the first _activate
         if not self.MANAGED:            # a managed node waits for configure and activate
             self._configure()
             self._activate()
@@ -224,6 +223,8 @@ class ResidualIKNode(Node):
 
     def _activate(self) -> None:
         """Open the service and the teleop input, and start the periodic outputs."""
+        if self._worker.ident is None:
+            self._worker.start()
         group = self._state_group
         self._outputs += [
             self.create_timer(1.0, self._publish_stats, callback_group=group),
