@@ -126,14 +126,9 @@ def ik(context, tf):
     assert wait_for(lambda: {"world", "tool", "base_link"} <= set(
         h.node._transforms.frames()), 10.0), h.node._transforms.frames()
 
-    def tool_history(seconds=0.5):     # the moving frame has been heard for a while
-        t = h.client_node.get_clock().now().nanoseconds * 1e-9 - seconds
-        try:
-            h.node._transforms.lookup("world", "tool", t, 0.0)
-        except Exception:
-            return False
-        return True
-    assert wait_for(tool_history, 10.0)
+    # the moving frame has been heard for a while
+    assert wait_for(lambda: has_tool_data(
+        h, h.client_node.get_clock().now().nanoseconds * 1e-9 - 0.5), 10.0)
     yield h
     h.close()
 
@@ -167,6 +162,14 @@ def test_target_in_world_through_the_static_transform(ik):
     assert_good_solution(robot, res, T_base)          # FK of the answer, in base_link
 
 
+def has_tool_data(ik, t):
+    try:
+        ik.node._transforms.lookup("world", "tool", t, 0.0)
+    except Exception:
+        return False
+    return True
+
+
 def test_target_in_the_moving_tool_frame_at_its_stamp(ik):
     """header.stamp selects the time: the tool frame is interpolated (lerp + slerp) to it,
     and the answer's FK is the target carried through world -> tool at that time."""
@@ -175,18 +178,36 @@ def test_target_in_the_moving_tool_frame_at_its_stamp(ik):
     now = ik.client_node.get_clock().now().nanoseconds * 1e-9
     for back in (0.3, 0.137, 0.05):           # between the 50 Hz samples, not on them
         t = now - back
+        assert wait_for(lambda: has_tool_data(ik, t), 5.0)   # a loaded machine lags
         T_tool = np.linalg.inv(world_tool(t)) @ WORLD_BASE @ T_base
         req = request_for(T_tool, frame="tool", seed=Q_HOME)
         req.target.header.stamp = stamp_of(t)
         res = ik.call(req)
         assert_good_solution(robot, res, T_base, pos_tol=2e-5, rot_tol=2e-5)
-    # stamp 0: the latest transform; the tool moved < 0.1 m in the last 0.2 s
-    req = request_for(np.linalg.inv(world_tool(now)) @ WORLD_BASE @ T_base, frame="tool",
-                      seed=Q_HOME)
-    res = ik.call(req)
-    assert res.success, res.message
-    dp, _ = pose_errors(T_base, robot.fk(np.array(res.solution.position)))
-    assert dp < 0.1
+
+
+def test_stamp_zero_uses_the_latest_transform(ik, tf):
+    """A frame with two samples on /tf: a target stamped 0 is carried by the newer one."""
+    robot = ik.robot
+    T_base = goal(robot)
+    now = tf.node.get_clock().now().nanoseconds * 1e-9
+    old_pose, new_pose = world_tool(now - 40.0), world_tool(now + 40.0)
+    tf.tf_pub.publish(TFMessage(transforms=[
+        transform_msg("world", "probe", old_pose, stamp_of(now - 0.2))]))
+    tf.tf_pub.publish(TFMessage(transforms=[
+        transform_msg("world", "probe", new_pose, stamp_of(now - 0.1))]))
+
+    def both():
+        try:
+            ik.node._transforms.lookup("world", "probe", now - 0.2, 0.0)
+            return np.allclose(ik.node._transforms.lookup("world", "probe", None, 0.0),
+                               new_pose)
+        except Exception:
+            return False
+    assert wait_for(both, 5.0)
+    res = ik.call(request_for(np.linalg.inv(new_pose) @ WORLD_BASE @ T_base, frame="probe",
+                              seed=Q_HOME))
+    assert_good_solution(robot, res, T_base)
 
 
 def test_teleop_target_in_world_is_followed(ik):
@@ -287,8 +308,8 @@ def test_diagnostics_report_the_node_at_1_hz(ik):
     assert values(got["frames"])["tf"] in ("tf_topics", "tf2_ros")
     # about 1 Hz: arrays ~1 s apart
     n0 = len(listener.messages)
-    time.sleep(2.6)
-    assert 2 <= len(listener.messages) - n0 <= 4
+    time.sleep(3.5)
+    assert 2 <= len(listener.messages) - n0 <= 5
 
 
 def test_diagnostics_levels_follow_the_joint_state(ik):
