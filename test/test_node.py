@@ -222,9 +222,9 @@ def check_controller_rules(robot, msg, T_goal=None, start=None):
         acc = []
         for t in range(stamp, stamp + int(times[-1]) + 10_000_000, 2_000_000):  # 500 Hz
             c = ctl.update(t)
-            assert np.all(np.abs(c.velocity) <= robot.max_velocity * 1.01)
-            assert np.all(np.abs(c.acceleration) <= robot.max_acceleration * 1.01)
-            assert robot.within_limits(c.position, tol=1e-9)
+            assert np.all(np.abs(c.velocity) <= robot.max_velocity * 1.01), (t, c)
+            assert np.all(np.abs(c.acceleration) <= robot.max_acceleration * 1.01), (t, c)
+            assert robot.within_limits(c.position, tol=1e-9), (t, c)
             acc.append(c.acceleration)
         jerk = np.abs(np.diff(acc, axis=0)) / 0.002
         assert np.all(jerk[1:] <= robot.max_jerk * 1.01)
