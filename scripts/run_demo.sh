@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# The demo behind `make run`: start the IK node with the default robot, send the paper's
-# example target through the solve_ik service, print the answer (solution and the trajectory
-# the node published), then leave the node running until Ctrl-C.
+# The demo behind `make run`, a closed loop: start the IK node with the default robot and
+# the mock joint_trajectory_controller (Jazzy's rules, joint_states at 100 Hz from its
+# command), send the paper's example target through the solve_ik service and print the
+# answer, then stream a 5 cm teleop circle for 5 s and print the tracking and the limit
+# figures; the node and the controller keep running until Ctrl-C.
 #
 #   scripts/run_demo.sh [--once] [--params-file YAML]
 #     --once         stop the node after the call (non-interactive check)
@@ -42,18 +44,23 @@ if [[ ! -f "$ROOT/ros2_residual_ik/ros/node.py" ]]; then
 fi
 
 NODE_PID=""
-stop_node() {
-  [[ -n "$NODE_PID" ]] || return 0
-  if kill -0 "$NODE_PID" 2>/dev/null; then
-    say "stopping the node (pid $NODE_PID)…"
+CTRL_PID=""
+stop_pid() {
+  local pid=$1 what=$2
+  [[ -n "$pid" ]] || return 0
+  if kill -0 "$pid" 2>/dev/null; then
+    say "stopping the $what (pid $pid)…"
     # A background job of a non-interactive shell ignores SIGINT, so send SIGTERM
     # (rclpy shuts down cleanly on it), and SIGKILL if it does not stop in 5 s.
-    kill -TERM "$NODE_PID" 2>/dev/null
-    for _ in $(seq 50); do kill -0 "$NODE_PID" 2>/dev/null || break; sleep 0.1; done
-    kill -0 "$NODE_PID" 2>/dev/null && kill -KILL "$NODE_PID" 2>/dev/null
+    kill -TERM "$pid" 2>/dev/null
+    for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+    kill -0 "$pid" 2>/dev/null && kill -KILL "$pid" 2>/dev/null
   fi
-  wait "$NODE_PID" 2>/dev/null
-  NODE_PID=""
+  wait "$pid" 2>/dev/null
+}
+stop_node() {
+  stop_pid "$CTRL_PID" "mock controller"; CTRL_PID=""
+  stop_pid "$NODE_PID" "node"; NODE_PID=""
 }
 trap 'stop_node; exit 130' INT TERM
 trap 'stop_node' EXIT
@@ -61,6 +68,10 @@ trap 'stop_node' EXIT
 say "starting the node: residual_ik_node --ros-args --params-file $PARAMS"
 "$PY" -m ros2_residual_ik.ros.node --ros-args --params-file "$PARAMS" &
 NODE_PID=$!
+say "starting the mock controller: residual_ik_mock_controller --ros-args -p robot_file:=$PARAMS"
+"$PY" -m ros2_residual_ik.ros.mock_controller --ros-args -p robot_file:="$PARAMS" \
+  -p report_period:=5.0 &
+CTRL_PID=$!
 
 say "sending the paper's example target (same as: residual-ik call --paper-example)…"
 say "(the first solve after a fresh install compiles numba kernels and can take minutes)"
@@ -85,11 +96,19 @@ if [[ $CALL_RC -ne 0 && $CALL_RC -ne 1 ]]; then
   exit "$CALL_RC"
 fi
 
+sleep 1   # the paper's motion ends; the circle starts where it left the arm
+say "streaming a teleop circle (same as: residual-ik teleop-circle --config $PARAMS)…"
+"$PY" -m ros2_residual_ik.ros.client teleop-circle --config "$PARAMS" --duration 5
+CIRCLE_RC=$?
+sleep 5.5   # the mock controller's report of the largest commanded |v|, |a|, |jerk|
 if [[ $ONCE == 1 ]]; then
   stop_node
-  exit "$CALL_RC"
+  [[ $CALL_RC -ne 0 ]] && exit "$CALL_RC"
+  exit "$CIRCLE_RC"
 fi
-say "the node keeps running (pid $NODE_PID); try in another shell:"
+say "the node and the mock controller keep running (pids $NODE_PID, $CTRL_PID); try in"
+say "another shell:"
 say "  $VENV/bin/residual-ik call --target \"2.0 0.5 1.5 0 0 0 1\" --position-only"
-say "Ctrl-C stops it."
+say "  $VENV/bin/residual-ik teleop-circle --rate 100"
+say "Ctrl-C stops them."
 wait "$NODE_PID"

@@ -741,3 +741,52 @@ def test_module_entry_point_serves():
         out, _ = proc.communicate(timeout=20)
     assert proc.returncode == 0, out
     assert "Traceback" not in out
+
+
+# -- the closed loop with the mock controller ----------------------------------------------
+
+def test_mock_controller_closes_the_loop(context):
+    """The node and the mock controller on one graph: joint_states come from the
+    controller's command, a stream of targets is executed within the limits at 500 Hz, and
+    the arm ends on the last target (checked by FK)."""
+    from rclpy.parameter import Parameter as P
+
+    from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
+    h = Harness(context, namespace="/loop",
+                parameter_overrides=[P(k, value=v)
+                                     for k, v in read_parameter_file(CONFIG).items()])
+    ctl = MockJointTrajectoryController(
+        context=context, namespace="/loop",
+        parameter_overrides=[P("robot_file", value=CONFIG),
+                             P("initial_positions", value=Q_HOME.tolist()),
+                             P("history_length", value=20000)])
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(ctl)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        robot = h.robot
+        assert wait_for(lambda: h.node._state.snapshot(time.monotonic())[2] == [], 10.0)
+        targets = [near_home(robot, 0.01 * k) for k in range(1, 11)]
+        for T in targets:
+            send_target(h, T)
+            time.sleep(0.05)
+        assert wait_for(lambda: ctl.received >= 3, 10.0)
+        assert wait_for(lambda: not h.node._timeline.running(h.node._now()), 10.0)
+        time.sleep(0.1)
+        history = list(ctl.history)
+        A = np.array([x[3] for x in history])
+        t = np.array([x[0] for x in history]) * 1e-9
+        assert np.all(np.abs([x[2] for x in history]) <= robot.max_velocity * 1.01)
+        assert np.all(np.abs(A) <= robot.max_acceleration * 1.01)
+        assert ctl.rejected == 0
+        dp, dr = pose_errors(robot, history[-1][1], targets[-1])
+        assert dp < 1e-4 and dr < 1e-4
+        # joint_states carry the command: the node's state is where the controller is
+        q, _, _ = h.node._state.snapshot(time.monotonic())
+        np.testing.assert_allclose(q, history[-1][1], atol=1e-6)
+        assert len(t) > 100
+    finally:
+        executor.shutdown()
+        ctl.destroy_node()
+        h.close()

@@ -429,6 +429,72 @@ def run_send_target(args):
     return EXIT_OK
 
 
+def run_teleop_circle(args):
+    for name in ("radius", "turn_hz", "rate", "duration"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0):
+            raise ClientError(f"--{name.replace('_', '-')} must be a positive number")
+    robot = load_robot(str(find_config(args.config)))
+    _import_ros(need_interfaces=False)
+    import numpy as np
+    from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import JointState
+
+    from .conversions import pose_stamped_from_matrix
+    ros = _Ros(f"residual_ik_teleop_circle_{os.getpid()}")
+    states = []          # (monotonic time, q, dq)
+    index = {n: i for i, n in enumerate(robot.joint_names)}
+
+    def on_state(msg):
+        if all(n in msg.name for n in robot.joint_names):
+            order = [list(msg.name).index(n) for n in index]
+            q = np.array(msg.position)[order]
+            dq = np.array(msg.velocity)[order] if len(msg.velocity) == len(msg.name) \
+                else np.zeros(robot.n)
+            states.append((time.monotonic(), q, dq))
+    try:
+        ros.node.create_subscription(JointState, "joint_states", on_state, 50)
+        pub = ros.node.create_publisher(PoseStamped, args.topic, 10)
+        end = time.monotonic() + args.wait
+        while not states and time.monotonic() < end:
+            ros.spin_for(0.05)
+        if not states:
+            raise ClientError(f"no joint_states within {args.wait:g} s (is the mock "
+                              "controller or the robot running?)", EXIT_UNAVAILABLE)
+        T0 = robot.fk(states[-1][1])
+        sent = []        # (monotonic time, target position)
+        start = time.monotonic()
+        count = int(args.duration * args.rate)
+        print(f"[teleop-circle] {count} targets at {args.rate:g} Hz on {pub.topic_name}: "
+              f"a {args.radius * 100:g} cm circle at {args.turn_hz:g} turns/s "
+              f"({2 * math.pi * args.radius * args.turn_hz * 100:.1f} cm/s)")
+        for k in range(count):
+            ros.spin_for(max(0.0, start + k / args.rate - time.monotonic()))
+            phase = 2 * math.pi * args.turn_hz * k / args.rate
+            T = T0.copy()
+            T[:3, 3] += args.radius * np.array([math.cos(phase) - 1.0, math.sin(phase), 0.0])
+            pub.publish(pose_stamped_from_matrix(T, robot.base_frame,
+                                                 ros.node.get_clock().now().to_msg()))
+            sent.append((time.monotonic(), T[:3, 3].copy()))
+        ros.spin_for(0.5)
+    finally:
+        ros.close()
+    steady = [s for s in states if start + 1.0 <= s[0] <= sent[-1][0]]
+    if not steady:
+        raise ClientError("joint_states stopped during the stream", EXIT_NO_RESPONSE)
+    sent_t = np.array([s[0] for s in sent])
+    errors = []
+    for t, q, _ in steady:
+        i = int(np.searchsorted(sent_t, t, side="right")) - 1
+        errors.append(np.linalg.norm(robot.fk(q)[:3, 3] - sent[max(i, 0)][1]))
+    errors = np.array(errors) * 1e3
+    v = max(float(np.max(np.abs(dq) / robot.max_velocity)) for _, _, dq in steady)
+    print(f"[teleop-circle] tracking (joint_states tip to the latest target, after the "
+          f"first second): median {np.median(errors):.2f} mm, max {np.max(errors):.2f} mm; "
+          f"largest |v| on joint_states {v:.3f} x the limit")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------------------
 # argparse wiring
 # --------------------------------------------------------------------------------------
@@ -498,7 +564,24 @@ def add_client_commands(subparsers):
     send.add_argument("--wait", type=float, default=2.0, metavar="S",
                       help="seconds to wait for a subscriber before publishing (default 2)")
     send.set_defaults(func=_guarded("send-target", _send_target_checked))
-    return call, send
+
+    circle = subparsers.add_parser(
+        "teleop-circle", help="stream target_pose along a circle around the current tip "
+                              "and report how closely joint_states follow",
+        description="Teleop as a test: a circle in the base frame's x-y plane, starting at "
+                    "the tip's current pose (from joint_states), streamed at --rate.")
+    circle.add_argument("--config", default=None, metavar="YAML",
+                        help=f"the robot file of the node (default {DEFAULT_CONFIG})")
+    circle.add_argument("--radius", type=float, default=0.05, help="[m] (default 0.05)")
+    circle.add_argument("--turn-hz", type=float, default=0.25,
+                        help="turns per second (default 0.25: 8 cm/s at 5 cm)")
+    circle.add_argument("--rate", type=float, default=50.0, help="targets per second")
+    circle.add_argument("--duration", type=float, default=5.0, metavar="S")
+    circle.add_argument("--topic", default=DEFAULT_TOPIC)
+    circle.add_argument("--wait", type=float, default=10.0, metavar="S",
+                        help="seconds to wait for joint_states (default 10)")
+    circle.set_defaults(func=_guarded("teleop-circle", run_teleop_circle))
+    return call, send, circle
 
 
 def _send_target_checked(args):

@@ -63,7 +63,9 @@ class MockJointTrajectoryController(Node):
                "state_publish_rate": (100.0, "joint_states messages per second"),
                "interpolate_from_desired_state": (
                    False, "bridge from the last command (true) or the measured state"),
-               "history_length": (0, "commanded states kept in memory (0: none)")}
+               "history_length": (0, "commanded states kept in memory (0: none)"),
+               "report_period": (0.0, "log the largest commanded |v|, |a|, |jerk| against "
+                                      "the limits this often [s] (0: never)")}
         for name, (default, text) in own.items():
             if not self.has_parameter(name):
                 self.declare_parameter(name, default, ParameterDescriptor(description=text))
@@ -84,18 +86,29 @@ class MockJointTrajectoryController(Node):
         self._record = int(values["history_length"]) > 0
         self._lock = threading.Lock()
         self.rejected = 0
+        self.delays: list[int] = []   # receipt - header stamp [ns] of stamped messages
         self.create_subscription(JointTrajectory, "joint_trajectory", self._on_trajectory, 10)
         self._state_pub = self.create_publisher(JointState, "joint_states", 10)
         self.create_timer(1.0 / values["update_rate"], self._update)
         self.create_timer(1.0 / values["state_publish_rate"], self._publish_state)
+        self._peak = np.zeros(3)           # largest |v|, |a|, |jerk| / limit since a report
+        self._previous = None              # (time [ns], acceleration) of the last tick
+        self.received = 0
+        if values["report_period"] > 0:
+            self.create_timer(float(values["report_period"]), self._report)
 
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
+        message = message_from_joint_trajectory(msg)
+        now = self._now()
+        if message.stamp and self._record:
+            self.delays.append(now - message.stamp)
+        self.received += 1
         try:
             with self._lock:
-                self.model.receive(message_from_joint_trajectory(msg), self._now())
+                self.model.receive(message, now)
         except TrajectoryRejected as exc:
             self.rejected += 1
             self.get_logger().warning(f"trajectory rejected: {exc}")
@@ -104,8 +117,23 @@ class MockJointTrajectoryController(Node):
         now = self._now()
         with self._lock:
             c = self.model.update(now)
+        r = self.robot
+        peak = [np.max(np.abs(c.velocity) / r.max_velocity),
+                np.max(np.abs(c.acceleration) / r.max_acceleration), 0.0]
+        if self._previous is not None and now > self._previous[0]:
+            jerk = np.abs(c.acceleration - self._previous[1]) / ((now - self._previous[0]) * 1e-9)
+            peak[2] = np.max(jerk / r.max_jerk)
+        self._previous = (now, c.acceleration)
+        self._peak = np.maximum(self._peak, peak)
         if self._record:
             self.history.append((now, c.position, c.velocity, c.acceleration))
+
+    def _report(self) -> None:
+        v, a, j = self._peak
+        self._peak = np.zeros(3)
+        self.get_logger().info(
+            f"{self.received} trajectories received, {self.rejected} rejected; largest "
+            f"commanded |v| {v:.3f}, |a| {a:.3f}, |jerk| {j:.3f} x the limits")
 
     def _publish_state(self) -> None:
         with self._lock:
