@@ -239,8 +239,10 @@ def run_robot(name, args, domain):
     robot = load_robot(config)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     log = open(os.path.join(args.out, f"teleop-node-{robot.name}.log"), "w")
+    overrides = [a for kv in args.param for a in ("-p", kv)]
     proc = subprocess.Popen([sys.executable, "-m", "ros2_residual_ik.ros.node", "--ros-args",
-                             "--params-file", config, "--log-level", "residual_ik:=error"],
+                             "--params-file", config, *overrides,
+                             "--log-level", "residual_ik:=error"],
                             cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
     bench = Bench(domain, robot)
     out = {"robot": robot.name, "runs": []}
@@ -351,6 +353,8 @@ def main(argv=None):
     ap.add_argument("--calls", type=int, default=500)
     ap.add_argument("--load", type=int, default=0, help="busy processes during the run")
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="a node parameter to override, e.g. trajectory.replan_lead:=0.03")
     ap.add_argument("--out", default=os.path.join(ROOT, "bench", "results"))
     args = ap.parse_args(argv)
     args.rates = [float(x) for x in args.rates.split(",")]
