@@ -692,7 +692,7 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
         if polish_now:
             # a self-motion step from the best converged point: the Case 2 correction
             # there (r ~ 0), taken whole, or halved after each round that did not help
-            if rounds >= polish or halvings > POLISH_HALVINGS:
+            if rounds >= polish or halvings > POLISH_HALVINGS or monotonic() > deadline:
                 break
             if not np.array_equal(q, q_best):
                 q[:] = q_best
