@@ -413,7 +413,7 @@ class Solver:
         Raises InvalidTargetError, InvalidSeedError or InvalidOptionError on bad input.
 
         The first solve in a process loads the compiled kernels (numba's cache, about
-        0.5 s; the first compile on a new machine about 30 s) before its clock starts."""
+        0.5 s; the first compile on a new machine about a minute) before its clock starts."""
         if not _kernels_loaded:
             _load_kernels(self.robot)
         t0 = time.perf_counter()
