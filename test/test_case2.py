@@ -520,3 +520,33 @@ def test_kernel_cache_guard_drops_caches_of_changed_sources(tmp_path):
     (tmp_path / "redundancy.py").write_text("# edited\n")
     kernel_cache.check(cache, tmp_path)            # a callee changed: dropped
     assert not stale[0].exists()
+
+
+# -- bench/case2_bench.py's bookkeeping -----------------------------------------------------
+
+def test_case2_bench_compares_only_targets_both_solved(robots):
+    """The per-target comparison of the benchmark counts a target only when both answers
+    passed the oracle, and splits lower / equal / higher correctly."""
+    import os
+    import sys
+
+    from conftest import ROOT
+    sys.path.insert(0, os.path.join(ROOT, "bench"))
+    import case2_bench
+
+    def rec(value, ok=True, t=0.001):
+        return {"q": np.array([value]), "ok": ok, "time": t}
+    a = [rec(1.0), rec(2.0), rec(3.0), rec(0.0, ok=False), rec(1.0, t=0.006)]
+    b = [rec(2.0), rec(2.0), rec(1.0), rec(5.0), rec(9.0)]
+    c = case2_bench.compare(a, b, lambda q: float(q[0]))
+    assert c["n_both"] == 3
+    assert c["better"] == pytest.approx(1 / 3) and c["equal"] == pytest.approx(1 / 3)
+    assert c["worse"] == pytest.approx(1 / 3)
+    up = case2_bench.compare(a, b, lambda q: float(q[0]), lower_is_better=False,
+                             limit=np.inf)
+    assert up["n_both"] == 4 and up["worse"] == pytest.approx(2 / 4)
+    robot = robots["panda"]
+    q = robot.mid
+    J = robot.jacobian(q)
+    assert case2_bench.manipulability(robot, q) == pytest.approx(
+        np.sqrt(np.linalg.det(J @ J.T)))
