@@ -1,7 +1,7 @@
 # The seven-joint, two-elbow robot of Goldenberg, Benhabib & Fenton (1985), Section V.
 # Link lengths a = (0, 1, 1, 1, 0, 0, 0) are the paper's. Twists, distances and joint zero
 # offsets are not printed; the model below (standard DH, d = 0) reproduces the printed
-# theta(0) -> T7(0) pair of eqs. 42-43 to 3 decimals (see shared/notes/seed-notes.md).
+# theta(0) -> T7(0) pair of eqs. 42-43 to 3 decimals (see docs/paper-notes.md).
 # Limits, velocities and accelerations are Table I's. Lengths are in the paper's units.
 residual_ik:
   ros__parameters:

@@ -18,8 +18,8 @@ PAPER_SETTINGS = dict(epsilon=1e-10, dstep=1e-5, dmax=20.0, residual="xyz",
 
 
 def run(robot):
-    """Solve the example. The printed T7(1) has two position typos (see seed-notes), so the
-    target is FK(theta(1)). Returns a dict of what the paper reports, beside ours."""
+    """Solve the example. The printed T7(1) has two position typos (docs/paper-notes.md),
+    so the target is FK(theta(1)). Returns a dict of what the paper reports, beside ours."""
     from .solver import solve
     target = robot.fk(THETA_1)
     result = solve(robot, target, seed=THETA_0, **PAPER_SETTINGS)

@@ -138,7 +138,7 @@ def test_paper_example_target_is_fk_of_theta1():
     t = load_robot(CONFIG).fk(np.array(client.PAPER_THETA_1))
     assert np.allclose(ex["position"], t[:3, 3])
     assert np.allclose(quaternion_to_rotation(ex["quaternion"]), t[:3, :3], atol=1e-9)
-    # FK(theta(1)) of the fitted model (shared/notes/seed-notes.md): p = (2.031, 0.749, 1.623)
+    # FK(theta(1)) of the fitted model (docs/paper-notes.md): p = (2.031, 0.749, 1.623)
     assert np.allclose(ex["position"], (2.031, 0.749, 1.623), atol=1e-3)
     assert ex["seed"] == list(client.PAPER_THETA_0)
     assert ex["joint_names"] == [f"joint{i}" for i in range(1, 8)]
