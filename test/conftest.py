@@ -1,3 +1,4 @@
+import importlib
 import os
 import sys
 
@@ -8,6 +9,31 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 CONFIG = os.path.join(ROOT, "config")
 SHIPPED = ["seed_7dof", "puma560", "ur5", "panda", "iiwa14"]
+# CI sets RESIDUAL_IK_REQUIRE_ROS=1: there a missing rclpy or interface package, or any
+# skipped test, is a failure. Locally the ROS tests skip when ROS is not installed.
+REQUIRE_ROS = os.environ.get("RESIDUAL_IK_REQUIRE_ROS", "0") not in ("", "0")
+
+
+def ros_import(module, reason=None):
+    """Import a ROS module for a test: skip when it is missing, or fail under
+    RESIDUAL_IK_REQUIRE_ROS=1."""
+    if not REQUIRE_ROS:
+        return pytest.importorskip(module, reason=reason)
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        pytest.fail(f"{module} cannot be imported and RESIDUAL_IK_REQUIRE_ROS is set: {exc}",
+                    pytrace=False)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Under RESIDUAL_IK_REQUIRE_ROS=1 a skipped test counts as failed: CI runs them all."""
+    outcome = yield
+    report = outcome.get_result()
+    if REQUIRE_ROS and report.skipped:
+        report.outcome = "failed"
+        report.longrepr = f"skipped under RESIDUAL_IK_REQUIRE_ROS=1: {report.longrepr}"
 
 
 def config_path(name):

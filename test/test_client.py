@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from conftest import ros_import
 from ros2_residual_ik import client
 from ros2_residual_ik.client import (ClientError, build_call_request, build_parser,
                                      parse_names, parse_numbers, parse_target,
@@ -246,8 +247,8 @@ def test_user_errors_give_one_line_and_exit_2(argv, capsys):
 
 
 def test_service_not_available_exit_code(capsys):
-    pytest.importorskip("rclpy")
-    pytest.importorskip("ros2_residual_ik_interfaces.srv")
+    ros_import("rclpy")
+    ros_import("ros2_residual_ik_interfaces.srv")
     code = client.main(["call", "--target", "1 2 3 0 0 0 1", "--wait", "0.3",
                         "--service", f"/no_such_solve_ik_{os.getpid()}"])
     assert code == client.EXIT_UNAVAILABLE
@@ -278,7 +279,7 @@ def test_format_response():
 
 
 def test_error_code_names_match_the_srv_constants():
-    srv = pytest.importorskip("ros2_residual_ik_interfaces.srv")
+    srv = ros_import("ros2_residual_ik_interfaces.srv")
     for code, name in client.ERROR_CODE_NAMES.items():
         assert getattr(srv.SolveIK.Response, name) == code
 
@@ -288,7 +289,7 @@ def test_error_code_names_match_the_srv_constants():
 @pytest.fixture
 def ros_stub():
     """A throw-away rclpy node in its own context, spun in a background thread."""
-    rclpy = pytest.importorskip("rclpy")
+    rclpy = ros_import("rclpy")
     import threading
 
     from rclpy.executors import SingleThreadedExecutor
@@ -314,7 +315,7 @@ def ros_stub():
 
 
 def test_call_round_trip_with_a_stub_service(ros_stub, capsys):
-    srv = pytest.importorskip("ros2_residual_ik_interfaces.srv")
+    srv = ros_import("ros2_residual_ik_interfaces.srv")
     from trajectory_msgs.msg import JointTrajectoryPoint
 
     from trajectory_msgs.msg import JointTrajectory
@@ -394,7 +395,7 @@ def test_send_target_publishes_count_messages(ros_stub, capsys):
 
 
 def test_no_response_is_exit_5_without_noise(ros_stub, capfd):
-    srv = pytest.importorskip("ros2_residual_ik_interfaces.srv")
+    srv = ros_import("ros2_residual_ik_interfaces.srv")
     import time
 
     def slow(request, response):

@@ -17,10 +17,11 @@ os.environ.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; the range abo
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from conftest import ros_import  # noqa: E402
 
-rclpy = pytest.importorskip("rclpy")
-srv = pytest.importorskip("ros2_residual_ik_interfaces.srv",
-                          reason="interface package not built (scripts/setup_env.sh)")
+rclpy = ros_import("rclpy")
+srv = ros_import("ros2_residual_ik_interfaces.srv",
+                 reason="interface package not built (scripts/setup_env.sh)")
 
 from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402

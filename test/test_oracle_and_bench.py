@@ -98,8 +98,6 @@ def test_quaternion_conversion_round_trips():
 
 
 def test_tiny_run_writes_json_with_expected_keys(tmp_path):
-    pytest.importorskip("ros2_residual_ik.solver")
-    from ros2_residual_ik import solve  # noqa: F401  (skip cleanly until the solver lands)
     benchmark.run_benchmark(robots=["seed_7dof"], n=5, seed=3, peers=[],
                                       warmup=1, out_dir=tmp_path, plot=False,
                                       log=lambda msg: None)
