@@ -8,16 +8,30 @@
   <maintainer email="maintainers@residual-ik.org">ros2_residual_ik maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every package the code imports is declared (REP 149), also those that rclpy brings
+       in anyway; test/test_packaging.py checks this against the imports. -->
+  <!-- setup.py -->
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+
+  <!-- the node and the client (ros2_residual_ik.node, ros2_residual_ik.client) -->
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>ros2_residual_ik_interfaces</exec_depend>
+  <!-- the shipped robot files, found through the ament index (config.py, the launch file) -->
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- launch/residual_ik.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- the solver core -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -49,7 +49,7 @@ def _result_dict(robot, result):
 def cmd_solve(args):
     from . import load_robot, solve
     from .client import parse_numbers
-    robot = load_robot(args.robot)
+    robot = load_robot(find_robot_config(args.robot))
     target = parse_target(args.target, args.position_only)
     seed = parse_numbers(args.seed, "--seed") if args.seed else None
     options = _options(args.option)
@@ -113,7 +113,7 @@ def build_parser():
     sub.required = True
 
     p = sub.add_parser("solve", help="solve one IK problem offline (no ROS needed)")
-    p.add_argument("--robot", required=True, help="robot parameter file (config/*.yaml)")
+    p.add_argument("--robot", required=True, help="robot parameter file, or a shipped robot's name (panda, ur5, ...)")
     p.add_argument("--target", required=True, metavar='"x y z qx qy qz qw"',
                    help="target pose in the base frame")
     p.add_argument("--seed", metavar='"q1 ... qn"', help="initial joint values")

@@ -22,8 +22,11 @@ STAMPS="$VENV/.setup-stamps"
 IFACE_SRC="$ROOT/ros2_residual_ik_interfaces"
 IFACE_BUILD="$ROOT/build/venv-cmake/ros2_residual_ik_interfaces"
 
+# What package.xml declares (launch and launch_ros are not on PyPI).
 ROS_RUNTIME=(
   "ros-jazzy-rclpy[fastrtps]"
+  ros-jazzy-rcl-interfaces
+  ros-jazzy-ament-index-python
   ros-jazzy-builtin-interfaces
   ros-jazzy-std-msgs
   ros-jazzy-geometry-msgs
