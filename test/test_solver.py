@@ -265,7 +265,8 @@ def test_weights_and_per_axis_tolerances(robots):
     res = solve(robot, T, tolerances=[1e-3, 1e-3, 1e-3, np.inf, np.inf, np.inf],
                 timeout=0.5)
     assert res.success
-    assert res.position_error <= np.sqrt(3) * 1e-3
+    # by FK, not the solver's own report (test_modes checks each axis)
+    assert_solution(robot, res.q, T, tol=np.sqrt(3) * 1e-3, position_only=True)
     res = solve(robot, T, weights=[1, 1, 1, 0.5, 0.5, 0.5], timeout=0.5)
     assert res.success
     assert_solution(robot, res.q, T)
