@@ -46,20 +46,22 @@ def rotation_vector(Re, out, offset):
         scale = angle / s
         out[offset], out[offset + 1], out[offset + 2] = vx * scale, vy * scale, vz * scale
     else:
-        # Near pi the skew part vanishes; take the axis from the symmetric part.
+        # Near pi the skew part vanishes; take the unit axis u from the symmetric part,
+        # R + R^T = 2 cos(angle) I + 2 (1 - cos(angle)) u u^T, from its largest diagonal.
+        k = 2.0 * (1.0 - np.cos(angle))      # 4 at pi
         d0, d1, d2 = Re[0, 0], Re[1, 1], Re[2, 2]
         if d0 >= d1 and d0 >= d2:
-            x = np.sqrt(max(0.0, (d0 - d1 - d2 + 1.0) * 0.5))
-            y = (Re[0, 1] + Re[1, 0]) / (4 * x)
-            z = (Re[0, 2] + Re[2, 0]) / (4 * x)
+            x = np.sqrt(max(0.0, (d0 - d1 - d2 + 1.0) / k))
+            y = (Re[0, 1] + Re[1, 0]) / (k * x)
+            z = (Re[0, 2] + Re[2, 0]) / (k * x)
         elif d1 >= d2:
-            y = np.sqrt(max(0.0, (d1 - d0 - d2 + 1.0) * 0.5))
-            x = (Re[0, 1] + Re[1, 0]) / (4 * y)
-            z = (Re[1, 2] + Re[2, 1]) / (4 * y)
+            y = np.sqrt(max(0.0, (d1 - d0 - d2 + 1.0) / k))
+            x = (Re[0, 1] + Re[1, 0]) / (k * y)
+            z = (Re[1, 2] + Re[2, 1]) / (k * y)
         else:
-            z = np.sqrt(max(0.0, (d2 - d0 - d1 + 1.0) * 0.5))
-            x = (Re[0, 2] + Re[2, 0]) / (4 * z)
-            y = (Re[1, 2] + Re[2, 1]) / (4 * z)
+            z = np.sqrt(max(0.0, (d2 - d0 - d1 + 1.0) / k))
+            x = (Re[0, 2] + Re[2, 0]) / (k * z)
+            y = (Re[1, 2] + Re[2, 1]) / (k * z)
         if x * vx + y * vy + z * vz < 0.0:
             x, y, z = -x, -y, -z
         out[offset], out[offset + 1], out[offset + 2] = x * angle, y * angle, z * angle
