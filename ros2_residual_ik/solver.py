@@ -139,6 +139,9 @@ def validate(s, robot):
                                          "(x, y, z, rx, ry, rz)")
     if s.inverse == "partitioned" and robot.n <= 6:
         raise InvalidOptionError("the partitioned Jacobian (Case 2) needs n > 6 joints")
+    if s.inverse == "partitioned" and s.objective is None:
+        raise InvalidOptionError("the partitioned Jacobian (Case 2) minimises an objective "
+                                 "(eq. 21); give objective=M1|M2|M3|paper|...")
     if s.mode == "objective" and s.objective is None:
         raise InvalidOptionError("mode 'objective' needs an objective")
     if s.step_rule == "levenberg_marquardt" and use_partitioned(s, robot):
