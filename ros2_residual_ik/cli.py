@@ -49,7 +49,9 @@ def _result_dict(robot, result):
 def cmd_solve(args):
     from . import load_robot, solve
     from .client import parse_numbers
-    robot = load_robot(find_robot_config(args.robot))
+    # a path is read as given; a bare name ('panda', 'panda.yaml') may be a shipped file
+    robot = load_robot(args.robot if os.path.dirname(args.robot) else
+                       find_robot_config(args.robot))
     target = parse_target(args.target, args.position_only)
     seed = parse_numbers(args.seed, "--seed") if args.seed else None
     options = _options(args.option)
