@@ -13,7 +13,7 @@
   <!-- setup.py -->
   <buildtool_depend>python3-setuptools</buildtool_depend>
 
-  <!-- the node and the client (ros2_residual_ik.node, ros2_residual_ik.client) -->
+  <!-- the node and the client (ros2_residual_ik/ros/) -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
