@@ -175,6 +175,24 @@ def pose_errors(robot, q, T):
     return oracle_pose_errors(T, robot.fk(q))
 
 
+def assert_nothing_more_published(ik, before):
+    """The negative check without a fixed sleep: a good request publishes a marker
+    trajectory, and once the marker is in, it must be the only trajectory since
+    ``before``. joint_trajectory is reliable and ordered, so anything published earlier,
+    for a refused request, would have arrived first."""
+    T = goal(ik.robot)
+    res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
+    assert_good_solution(ik.robot, res, T)
+    marker = list(res.trajectory.points[-1].positions)
+
+    def marker_in():
+        with ik.traj_lock:
+            return any(list(m.points[-1].positions) == marker
+                       for _, m in ik.trajectories[before:])
+    assert wait_for(marker_in, 10.0), "the marker trajectory did not arrive"
+    assert ik.traj_count() == before + 1
+
+
 def goal(robot):
     return robot.fk(np.array([0.4, -0.2, 0.6, -0.3, 0.5, 0.2, -0.4]))
 
@@ -353,9 +371,7 @@ def test_bad_request_gets_its_code_and_the_node_keeps_serving(ik, spoil, code, t
     assert not res.success
     assert res.error_code == code, res.message
     assert text in res.message
-    res = ik.call(request_for(T, seed=Q_HOME))
-    assert_good_solution(robot, res, T)
-    assert ik.traj_count() == before  # nothing was published for the bad request
+    assert_nothing_more_published(ik, before)  # the node serves; the bad one published nothing
 
 
 def test_unreachable_target_answers_best_effort_and_publishes_nothing(ik):
@@ -369,9 +385,7 @@ def test_unreachable_target_answers_best_effort_and_publishes_nothing(ik):
     assert len(res.solution.position) == robot.n and robot.within_limits(res.solution.position)
     assert res.position_error > 1.0
     assert len(res.trajectory.points) == 0
-    time.sleep(0.2)
-    assert ik.traj_count() == before
-    assert_good_solution(robot, ik.call(request_for(goal(robot), seed=Q_HOME)), goal(robot))
+    assert_nothing_more_published(ik, before)
 
 
 def test_service_trajectory_follows_the_controller_rules(ik):
@@ -411,10 +425,9 @@ def test_cartesian_straight_line(ik):
         res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
         assert not res.success and res.error_code == C.PLANNING_FAILED
         assert "branch jump" in res.message
-        time.sleep(0.1)
-        assert ik.traj_count() == before
     finally:
         ik.set_params(trajectory__cartesian=False, trajectory__max_joint_jump=0.5)
+    assert_nothing_more_published(ik, before)
 
 
 # -- joint state ---------------------------------------------------------------------------
@@ -425,7 +438,7 @@ def test_stale_joint_state(ik):
     ik.hold_state(Q_HOME)
     assert all(r.successful for r in ik.set_params(joint_state_timeout=0.2))
     try:
-        time.sleep(0.35)
+        assert wait_for(lambda: ik.node._state.snapshot(time.monotonic())[1] > 0.25, 10.0)
         res = ik.call(request_for(T))
         assert res.error_code == C.INVALID_ROBOT_STATE and "stale" in res.message
         assert_good_solution(robot, ik.call(request_for(T, seed=Q_HOME)), T)  # seed: fine
@@ -508,8 +521,7 @@ def test_stale_and_bad_targets_are_dropped_and_counted(ik):
     bad = pose_msg(goal(robot), frame="camera_link")
     ik.target_pub.publish(bad)
     assert wait_for(lambda: ik.node.stats()["targets_failed"] == stats["targets_failed"] + 1)
-    time.sleep(0.1)
-    assert ik.traj_count() == before
+    assert_nothing_more_published(ik, before)
 
 
 def test_latest_target_wins_under_a_burst(ik):
@@ -555,7 +567,15 @@ def _burst(ik):
         assert ik.node.stats()["targets_solved"] == stats["targets_solved"]
     assert wait_for(lambda: ik.node.stats()["targets_solved"] >= stats["targets_solved"] + 1,
                     15.0), (ik.node.stats(), stats)
-    time.sleep(0.3)
+
+    def accounted():
+        """Every target received was solved or superseded, and each solve published."""
+        now = ik.node.stats()
+        solved = now["targets_solved"] - stats["targets_solved"]
+        return (solved + now["targets_superseded"] - stats["targets_superseded"]
+                == now["targets_received"] - stats["targets_received"]
+                and ik.traj_count() - before == solved)
+    assert wait_for(accounted, 15.0), (ik.node.stats(), stats)
     after = ik.node.stats()
     received = after["targets_received"] - stats["targets_received"]
     solved = after["targets_solved"] - stats["targets_solved"]

@@ -1,0 +1,156 @@
+"""Node paths that test_node.py does not reach, with real rclpy and DDS on loopback: the
+FAILURE code before a robot model exists, a URDF robot arriving on robot_description,
+PLANNING_FAILED for too many Cartesian waypoints, and trajectory.velocity_scaling /
+acceleration_scaling as the published timing. Each node runs in a namespace of its own;
+waits are for conditions, never fixed sleeps."""
+import math
+import os
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, ros_import
+
+rclpy = ros_import("rclpy")
+ros_import("ros2_residual_ik_interfaces.srv",
+           reason="interface package not built (scripts/setup_env.sh)")
+
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from ros2_residual_ik import load_robot  # noqa: E402
+from ros2_residual_ik.config import read_parameter_file  # noqa: E402
+from test_node import (C, CONFIG, Q_HOME, Harness, assert_good_solution,  # noqa: E402
+                       check_controller_rules, goal, request_for, wait_for)
+
+URDF_CONFIG = os.path.join(ROOT, "config", "ur5_urdf.yaml")
+
+
+@pytest.fixture(scope="module")
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def overrides(path, drop=()):
+    """A parameter file's parameters as overrides, for a namespaced node (the file's top
+    key names the root namespace's node)."""
+    return [Parameter(k, value=v) for k, v in read_parameter_file(path).items()
+            if k not in drop]
+
+
+@pytest.fixture(scope="module")
+def ik(context):
+    h = Harness(context, namespace="/paths", parameter_overrides=overrides(CONFIG))
+    yield h
+    h.close()
+
+
+def test_failure_until_the_urdf_arrives_on_robot_description(context):
+    """A URDF robot without urdf_path or robot_description: the node serves at once, but
+    answers FAILURE while it has no robot model. Then robot_state_publisher's topic
+    (transient local) delivers the URDF; the node builds the robot from it and solves,
+    and its answers are right by FK for the same URDF loaded here."""
+    h = Harness(context, namespace="/urdfbot",
+                parameter_overrides=overrides(URDF_CONFIG, drop=("urdf_path",)))
+    try:
+        reference = load_robot(URDF_CONFIG)
+        q = np.array([0.3, -1.2, 1.0, -0.8, 1.1, 0.2])
+        T = reference.fk(q)
+        res = h.call(request_for(T, seed=q + 0.05))
+        assert not res.success
+        assert res.error_code == C.FAILURE and "no robot model yet" in res.message
+
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        pub = h.client_node.create_publisher(String, "/urdfbot/robot_description", latched)
+        with open(os.path.join(ROOT, "config", "urdf", "ur5.urdf"), encoding="utf-8") as f:
+            pub.publish(String(data=f.read()))
+        assert wait_for(lambda: h.node._robot is not None, 30.0), "URDF not taken"
+        assert h.node._robot.joint_names == reference.joint_names
+
+        res = h.call(request_for(T, seed=q + 0.05, publish_trajectory=True))
+        assert_good_solution(reference, res, T)
+        check_controller_rules(reference, res.trajectory, T)
+    finally:
+        h.close()
+
+
+def test_too_many_cartesian_waypoints_is_planning_failed(ik):
+    robot = ik.robot
+    T = robot.fk(Q_HOME)
+    T[:3, 3] += [0.0, -0.1, -0.1]            # 14 cm: 29 waypoints at 5 mm
+    assert all(r.successful for r in ik.set_params(trajectory__cartesian=True,
+                                                   trajectory__cartesian_max_waypoints=5))
+    try:
+        res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
+        assert not res.success
+        assert res.error_code == C.PLANNING_FAILED, res.message
+        assert "waypoints" in res.message
+        assert len(res.trajectory.points) == 0
+        assert all(r.successful for r in ik.set_params(trajectory__cartesian_max_waypoints=100))
+        res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
+        assert_good_solution(robot, res, T)
+    finally:
+        ik.set_params(trajectory__cartesian=False, trajectory__cartesian_max_waypoints=1000)
+
+
+def rest_to_rest_time(d, v, a):
+    """By hand: ramps of v/a s over v^2/a, cruise between; a triangle when short."""
+    d = abs(d)
+    return d / v + v / a if d >= v * v / a else 2.0 * math.sqrt(d / a)
+
+
+def point_times(traj):
+    return np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
+                     for p in traj.points])
+
+
+@pytest.mark.parametrize("velocity_scaling, acceleration_scaling",
+                         [(1.0, 1.0), (0.5, 1.0), (0.3, 0.4)])
+def test_velocity_and_acceleration_scaling_time_the_published_trajectory(
+        ik, velocity_scaling, acceleration_scaling):
+    """The trajectory the node publishes lasts the slowest joint's hand-computed
+    rest-to-rest time at the scaled limits, and no point exceeds them."""
+    robot = ik.robot
+    T = goal(robot)
+    assert all(r.successful for r in ik.set_params(
+        trajectory__velocity_scaling=velocity_scaling,
+        trajectory__acceleration_scaling=acceleration_scaling))
+    try:
+        before = ik.traj_count()
+        res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
+        assert_good_solution(robot, res, T)
+        traj = res.trajectory
+        q_goal = np.array(traj.points[-1].positions)
+        v = robot.max_velocity * velocity_scaling
+        a = robot.max_acceleration * acceleration_scaling
+        expected = max(rest_to_rest_time(d, vi, ai) for d, vi, ai in zip(q_goal - Q_HOME, v, a))
+        assert point_times(traj)[-1] == pytest.approx(expected, abs=1e-6)
+        for p in traj.points:
+            assert np.all(np.abs(p.velocities) <= v * (1 + 1e-9))
+            assert np.all(np.abs(p.accelerations) <= a * (1 + 1e-9))
+        assert wait_for(lambda: ik.traj_count() == before + 1, 10.0)
+        published = ik.trajectories[-1][1]
+        assert point_times(published)[-1] == pytest.approx(expected, abs=1e-6)
+    finally:
+        ik.set_params(trajectory__velocity_scaling=1.0, trajectory__acceleration_scaling=1.0)
+
+
+def test_scaling_out_of_range_is_refused_and_the_old_value_kept(ik):
+    for change in (dict(trajectory__velocity_scaling=0.0),
+                   dict(trajectory__acceleration_scaling=1.5),
+                   dict(trajectory__velocity_scaling=float("nan"))):
+        (result,) = ik.set_params(**change)
+        assert not result.successful and "scaling" in result.reason
+    T = goal(ik.robot)
+    res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
+    assert_good_solution(ik.robot, res, T)
+    q_goal = np.array(res.trajectory.points[-1].positions)
+    full = max(rest_to_rest_time(d, v, a) for d, v, a in
+               zip(q_goal - Q_HOME, ik.robot.max_velocity, ik.robot.max_acceleration))
+    assert point_times(res.trajectory)[-1] == pytest.approx(full, abs=1e-6)
+
