@@ -6,12 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from conftest import assert_solution
+from conftest import assert_solution, config_path
 from ros2_residual_ik import Joint, Robot, Solver
 from ros2_residual_ik.config import read_parameter_file, robot_from_parameters
 from ros2_residual_ik.planning import PlanningError, PlanningSettings, plan_motion
 
-from conftest import config_path
 
 
 def rest_to_rest_time(d, v, a):
