@@ -66,6 +66,6 @@ ROS_BUILD=(
   ros-jazzy-rosidl-typesupport-introspection-cpp
 )
 # The solver core's dependencies (package.xml's python3-* keys).
-PY_RUNTIME=(numpy scipy pyyaml numba)
+PY_RUNTIME=(numpy scipy pyyaml numba ruckig)
 # ... and the tests'.
 PY_DEPS=("${PY_RUNTIME[@]}" pytest hypothesis)

@@ -1,5 +1,6 @@
 """plan_motion paths that test_planning does not reach, without ROS: continuous joints
-taking the shorter way, velocity and acceleration scaling against hand-computed timing,
+taking the shorter way, velocity, acceleration and jerk scaling against hand-computed
+jerk-limited timing,
 and a Cartesian line through a region the arm cannot reach."""
 import math
 
@@ -13,10 +14,27 @@ from ros2_residual_ik.planning import PlanningError, PlanningSettings, plan_moti
 
 
 
-def rest_to_rest_time(d, v, a):
-    """Hand formula: ramps of v/a s over v^2/a, cruise between; a triangle when short."""
+def rest_to_rest_time(d, v, a, j):
+    """By hand: the time-optimal rest-to-rest move of |d| under |velocity| <= v,
+    |acceleration| <= a and |jerk| <= j: the seven-phase S-curve, or one of its shorter
+    forms when a limit is not reached. (Rest to rest, a synchronised multi-joint move
+    lasts as long as its slowest joint's.)"""
     d = abs(d)
-    return d / v + v / a if d >= v * v / a else 2.0 * math.sqrt(d / a)
+    if d == 0.0:
+        return 0.0
+    if v * j >= a * a:                     # a is reached on the way up to v
+        t_acc = v / a + a / j              # from rest to v
+        if d >= v * t_acc:
+            return d / v + t_acc           # with a cruise at v
+        # v is not reached: peak speed w with w^2 / a + w a / j = d, if a still is
+        w = 0.5 * (-a * a / j + math.sqrt((a * a / j) ** 2 + 4 * a * d))
+        if w >= a * a / j:
+            return 2.0 * (w / a + a / j)
+    else:                                  # v is reached before a: jerk up, then down
+        t1 = math.sqrt(v / j)
+        if d >= 2 * v * t1:
+            return d / v + 2 * t1
+    return 4.0 * (d / (2 * j)) ** (1 / 3)  # neither limit is reached
 
 
 def turntable():
@@ -44,9 +62,9 @@ def test_a_continuous_joint_takes_the_shorter_way_round():
     turn = plan.trajectory.positions[:, 0]
     short = 2 * math.pi - 6.0
     assert np.all(np.diff(turn) >= -1e-12)
-    assert turn[-1] == pytest.approx(3.0 + short, abs=1e-12)
-    assert plan.trajectory.duration == pytest.approx(rest_to_rest_time(short, 1.0, 2.0),
-                                                     abs=1e-9)
+    assert turn[-1] == pytest.approx(3.0 + short, abs=1e-8)
+    expected = rest_to_rest_time(short, 1.0, 2.0, robot.max_jerk[0])
+    assert plan.trajectory.duration == pytest.approx(expected, abs=1e-8)
     assert plan.goal[0] == pytest.approx(-3.0, abs=1e-12)
     assert_solution(robot, robot.wrap(plan.trajectory.positions[-1]), T, position_only=True)
 
@@ -62,31 +80,35 @@ def test_a_continuous_joint_goal_solved_by_the_planner_is_reached_the_short_way(
     assert_solution(robot, plan.goal, T, position_only=True)
 
 
-@pytest.mark.parametrize("velocity_scaling, acceleration_scaling",
-                         [(1.0, 1.0), (0.5, 1.0), (0.25, 0.5), (1.0, 0.3)])
+@pytest.mark.parametrize("velocity_scaling, acceleration_scaling, jerk_scaling",
+                         [(1.0, 1.0, 1.0), (0.5, 1.0, 1.0), (0.25, 0.5, 1.0), (1.0, 0.3, 0.2)])
 def test_scaling_sets_the_duration_and_bounds_the_motion(robots, velocity_scaling,
-                                                          acceleration_scaling):
+                                                          acceleration_scaling, jerk_scaling):
     """The duration is the slowest joint's hand-computed rest-to-rest time at the scaled
-    limits; no point exceeds them; the slowest joint cruises at its scaled speed."""
+    limits; no knot exceeds them; the slowest joint cruises at its scaled speed."""
     robot = robots["panda"]
     solver = Solver(robot)
     start = robot.mid.copy()
     goal = robot.mid + np.array([1.2, -0.6, 0.9, 0.5, -1.0, 0.8, 1.5])
     settings = PlanningSettings(velocity_scaling=velocity_scaling,
-                                acceleration_scaling=acceleration_scaling)
+                                acceleration_scaling=acceleration_scaling,
+                                jerk_scaling=jerk_scaling)
     plan = plan_motion(solver, start, robot.fk(goal), settings, goal=goal)
     v = robot.max_velocity * velocity_scaling
     a = robot.max_acceleration * acceleration_scaling
-    times = [rest_to_rest_time(d, vi, ai) for d, vi, ai in zip(goal - start, v, a)]
-    assert plan.trajectory.duration == pytest.approx(max(times), rel=1e-9)
+    j = robot.max_jerk * jerk_scaling
+    times = [rest_to_rest_time(*x) for x in zip(goal - start, v, a, j)]
     traj = plan.trajectory
+    assert traj.duration == pytest.approx(max(times), abs=1e-8)
     assert np.all(np.abs(traj.velocities) <= v * (1 + 1e-9))
     assert np.all(np.abs(traj.accelerations) <= a * (1 + 1e-9))
     slowest = int(np.argmax(times))
-    if abs(goal - start)[slowest] >= v[slowest] ** 2 / a[slowest]:
+    reaches_v = abs(goal - start)[slowest] >= v[slowest] * (v[slowest] / a[slowest]
+                                                           + a[slowest] / j[slowest])
+    if reaches_v:
         assert np.max(np.abs(traj.velocities[:, slowest])) == pytest.approx(v[slowest],
-                                                                            rel=1e-3)
-    np.testing.assert_allclose(traj.positions[-1], goal, atol=1e-12)
+                                                                            rel=1e-6)
+    np.testing.assert_allclose(traj.positions[-1], goal, atol=1e-8)
 
 
 def test_a_cartesian_line_through_an_unreachable_region_is_a_planning_error():

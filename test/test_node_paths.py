@@ -98,10 +98,32 @@ def test_too_many_cartesian_waypoints_is_planning_failed(ik):
         ik.set_params(trajectory__cartesian=False, trajectory__cartesian_max_waypoints=1000)
 
 
-def rest_to_rest_time(d, v, a):
-    """By hand: ramps of v/a s over v^2/a, cruise between; a triangle when short."""
+def rest_to_rest_time(d, v, a, j):
+    """By hand: the time-optimal rest-to-rest move of |d| under |velocity| <= v,
+    |acceleration| <= a and |jerk| <= j: the seven-phase S-curve, or one of its shorter
+    forms when a limit is not reached. (Rest to rest, a synchronised multi-joint move
+    lasts as long as its slowest joint's.)"""
     d = abs(d)
-    return d / v + v / a if d >= v * v / a else 2.0 * math.sqrt(d / a)
+    if d == 0.0:
+        return 0.0
+    if v * j >= a * a:                     # a is reached on the way up to v
+        t_acc = v / a + a / j              # from rest to v
+        if d >= v * t_acc:
+            return d / v + t_acc           # with a cruise at v
+        # v is not reached: peak speed w with w^2 / a + w a / j = d, if a still is
+        w = 0.5 * (-a * a / j + math.sqrt((a * a / j) ** 2 + 4 * a * d))
+        if w >= a * a / j:
+            return 2.0 * (w / a + a / j)
+    else:                                  # v is reached before a: jerk up, then down
+        t1 = math.sqrt(v / j)
+        if d >= 2 * v * t1:
+            return d / v + 2 * t1
+    return 4.0 * (d / (2 * j)) ** (1 / 3)  # neither limit is reached
+
+
+def replan_lead(ik):
+    """[s] a new motion starts this long after the message's stamp (held still till then)."""
+    return ik.node.get_parameter("trajectory.replan_lead").value
 
 
 def point_times(traj):
@@ -113,14 +135,16 @@ def point_times(traj):
                          [(1.0, 1.0), (0.5, 1.0), (0.3, 0.4)])
 def test_velocity_and_acceleration_scaling_time_the_published_trajectory(
         ik, velocity_scaling, acceleration_scaling):
-    """The trajectory the node publishes lasts the slowest joint's hand-computed
-    rest-to-rest time at the scaled limits, and no point exceeds them."""
+    """From rest at Q_HOME, the trajectory the node publishes holds still for
+    trajectory.replan_lead, then lasts the slowest joint's hand-computed jerk-limited
+    rest-to-rest time at the scaled limits; no knot exceeds them."""
     robot = ik.robot
     T = goal(robot)
     assert all(r.successful for r in ik.set_params(
         trajectory__velocity_scaling=velocity_scaling,
         trajectory__acceleration_scaling=acceleration_scaling))
     try:
+        ik.wait_idle(Q_HOME)         # no motion running: the new one starts at rest here
         before = ik.traj_count()
         res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
         assert_good_solution(robot, res, T)
@@ -128,7 +152,8 @@ def test_velocity_and_acceleration_scaling_time_the_published_trajectory(
         q_goal = np.array(traj.points[-1].positions)
         v = robot.max_velocity * velocity_scaling
         a = robot.max_acceleration * acceleration_scaling
-        expected = max(rest_to_rest_time(d, vi, ai) for d, vi, ai in zip(q_goal - Q_HOME, v, a))
+        expected = replan_lead(ik) + max(rest_to_rest_time(*x)
+                                         for x in zip(q_goal - Q_HOME, v, a, robot.max_jerk))
         assert point_times(traj)[-1] == pytest.approx(expected, abs=1e-6)
         for p in traj.points:
             assert np.all(np.abs(p.velocities) <= v * (1 + 1e-9))
@@ -146,11 +171,13 @@ def test_scaling_out_of_range_is_refused_and_the_old_value_kept(ik):
                    dict(trajectory__velocity_scaling=float("nan"))):
         (result,) = ik.set_params(**change)
         assert not result.successful and "scaling" in result.reason
-    T = goal(ik.robot)
+    robot = ik.robot
+    T = goal(robot)
+    ik.wait_idle(Q_HOME)
     res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
-    assert_good_solution(ik.robot, res, T)
+    assert_good_solution(robot, res, T)
     q_goal = np.array(res.trajectory.points[-1].positions)
-    full = max(rest_to_rest_time(d, v, a) for d, v, a in
-               zip(q_goal - Q_HOME, ik.robot.max_velocity, ik.robot.max_acceleration))
+    full = replan_lead(ik) + max(rest_to_rest_time(*x) for x in zip(
+        q_goal - Q_HOME, robot.max_velocity, robot.max_acceleration, robot.max_jerk))
     assert point_times(res.trajectory)[-1] == pytest.approx(full, abs=1e-6)
 

@@ -18,7 +18,8 @@ from conftest import ROOT
 PACKAGE = "ros2_residual_ik"
 # Python modules that are not ROS packages, by their rosdep key.
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
-               "numba": "python3-numba", "setuptools": "python3-setuptools"}
+               "numba": "python3-numba", "setuptools": "python3-setuptools",
+               "ruckig": "python3-ruckig-pip"}
 
 
 def manifest(path):
