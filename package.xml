@@ -21,6 +21,12 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
+  <!-- diagnostics, markers, lifecycle and tf (ros2_residual_ik/ros/) -->
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>tf2_ros</exec_depend>
   <exec_depend>ros2_residual_ik_interfaces</exec_depend>
   <!-- the shipped robot files, found through the ament index (config.py, the launch file) -->
   <exec_depend>ament_index_python</exec_depend>

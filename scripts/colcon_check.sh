@@ -53,14 +53,17 @@ names=$(cd "$WS/src/ros2_residual_ik" && colcon list --names-only | sort | tr '\
   || fail "colcon list in the repository found: $names"
 t0=$SECONDS
 say "colcon build in $WS…"
+# The README's command, plus vendor/tf2_msgs: PyPI has no tf2_msgs wheel (on a real Jazzy
+# install rosdep brings ros-jazzy-tf2-msgs instead).
 if ! (cd "$WS" && AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" \
       colcon build --base-paths src src/ros2_residual_ik/ros2_residual_ik_interfaces \
+      src/ros2_residual_ik/vendor/tf2_msgs \
       --event-handlers console_cohesion- summary+ > "$WORK/build.log" 2>&1); then
   tail -n 40 "$WORK/build.log" >&2
   KEEP=1
   fail "colcon build (log: $WORK/build.log)"
 fi
-grep -q "2 packages finished" "$WORK/build.log" || { cat "$WORK/build.log" >&2; fail "expected 2 packages"; }
+grep -q "3 packages finished" "$WORK/build.log" || { cat "$WORK/build.log" >&2; fail "expected 3 packages"; }
 say "  $(grep 'packages finished' "$WORK/build.log") ($((SECONDS - t0)) s)"
 
 # 3. the install tree, as `source install/setup.bash` sets it up; commands run from $WORK,

@@ -2,7 +2,8 @@
 # development venv) and scripts/colcon_check.sh (the colcon build in a throwaway venv).
 # shellcheck shell=bash
 
-# What package.xml declares (launch and launch_ros are not on PyPI).
+# What package.xml declares (launch, launch_ros and tf2_ros are not on PyPI; tf2_msgs is
+# built from vendor/tf2_msgs by setup_env.sh).
 ROS_RUNTIME=(
   "ros-jazzy-rclpy[fastrtps]"
   ros-jazzy-rcl-interfaces
@@ -12,6 +13,9 @@ ROS_RUNTIME=(
   ros-jazzy-geometry-msgs
   ros-jazzy-sensor-msgs
   ros-jazzy-trajectory-msgs
+  ros-jazzy-diagnostic-msgs
+  ros-jazzy-visualization-msgs
+  ros-jazzy-lifecycle-msgs
 )
 # The wheels leave out some dependency declarations, so the whole ament_cmake / rosidl
 # family is listed, not only rosidl-default-generators.
