@@ -17,6 +17,9 @@ from conftest import ROOT
 
 PACKAGE = "ros2_residual_ik"
 # Python modules that are not ROS packages, by their rosdep key.
+# Imports that need another package at run time: rclpy's lifecycle node serves the
+# lifecycle_msgs services (~/change_state, ...), whose types it loads from lifecycle_msgs.
+IMPLIED = {"rclpy.lifecycle": "lifecycle_msgs"}
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
                "numba": "python3-numba", "setuptools": "python3-setuptools",
                "ruckig": "python3-ruckig-pip"}
@@ -30,7 +33,8 @@ def manifest(path):
 
 
 def imported_top_level_modules(paths):
-    """{top-level module: [files importing it]} of every absolute import in ``paths``."""
+    """{top-level module: [files importing it]} of every absolute import in ``paths``, and
+    the packages those imports imply (IMPLIED)."""
     found = {}
     for path in paths:
         tree = ast.parse(Path(path).read_text(encoding="utf-8"), filename=str(path))
@@ -42,7 +46,10 @@ def imported_top_level_modules(paths):
             else:
                 continue
             for name in names:
-                found.setdefault(name.split(".")[0], []).append(os.path.relpath(path, ROOT))
+                where = os.path.relpath(path, ROOT)
+                found.setdefault(name.split(".")[0], []).append(where)
+                if name in IMPLIED:
+                    found.setdefault(IMPLIED[name], []).append(where)
     return found
 
 
