@@ -53,11 +53,14 @@ names=$(cd "$WS/src/ros2_residual_ik" && colcon list --names-only | sort | tr '\
   || fail "colcon list in the repository found: $names"
 t0=$SECONDS
 say "colcon build in $WS…"
-# The README's command, plus vendor/tf2_msgs: PyPI has no tf2_msgs wheel (on a real Jazzy
-# install rosdep brings ros-jazzy-tf2-msgs instead).
+# PyPI has no tf2_msgs wheel, and a real Jazzy install has its own (rosdep brings
+# ros-jazzy-tf2-msgs), so vendor/tf2_msgs carries a COLCON_IGNORE. Here it stands in for
+# that package as a source checkout beside the project, ws/src/tf2_msgs.
+cp -r "$ROOT/vendor/tf2_msgs" "$WS/src/tf2_msgs"
+rm -f "$WS/src/tf2_msgs/COLCON_IGNORE"
+# The README's command
 if ! (cd "$WS" && AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" \
       colcon build --base-paths src src/ros2_residual_ik/ros2_residual_ik_interfaces \
-      src/ros2_residual_ik/vendor/tf2_msgs \
       --event-handlers console_cohesion- summary+ > "$WORK/build.log" 2>&1); then
   tail -n 40 "$WORK/build.log" >&2
   KEEP=1
