@@ -773,9 +773,11 @@ def test_mock_controller_closes_the_loop(context):
     from rclpy.parameter import Parameter as P
 
     from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
+    # A lead far above any DDS delay of a loaded CI machine: this test is about the loop,
+    # the teleop benchmark measures what the default lead tolerates.
+    params = dict(read_parameter_file(CONFIG), **{"trajectory.replan_lead": 0.1})
     h = Harness(context, namespace="/loop",
-                parameter_overrides=[P(k, value=v)
-                                     for k, v in read_parameter_file(CONFIG).items()])
+                parameter_overrides=[P(k, value=v) for k, v in params.items()])
     ctl = MockJointTrajectoryController(
         context=context, namespace="/loop",
         parameter_overrides=[P("robot_file", value=CONFIG),
