@@ -73,7 +73,9 @@ def main(names):
         # max_iterations=1: one full iteration of the compiled solver per call
         compiled = lambda: steps.solve_attempt(  # noqa: E731
             p.chain, Rt, pt, p.w, p.rows, p.kind, q, robot.lower, robot.upper,
-            robot.limited, p.jacobian, p.step_rule, p.limit_rule, 1, 10, p.params, hG, hS)
+            robot.limited, p.jacobian, p.step_rule, p.limit_rule, 1, 10, p.params, hG, hS,
+            steps.NO_CASE2, p.zw, q, robot.mid, robot.max_velocity, robot.max_acceleration,
+            0, np.inf)
         compiled()
         t_np = timed(lambda: numpy_iteration(robot, q, T), number=500)
         t_c = timed(compiled)

@@ -199,20 +199,23 @@ def test_case2_correction_solves_the_linearised_residual(robots):
     b = -(J^R)^-1 J^A; the assembled correction satisfies J d = r for any dA, and the
     one Case 2 picks also does."""
     from ros2_residual_ik.objectives import make_objective
-    from ros2_residual_ik.redundancy import partitioned_correction, reduced_step
+    from ros2_residual_ik.redundancy import case2_correction, solve_reduced
     robot = robots["panda"]
     rng = np.random.default_rng(3)
     q = robot.mid + rng.uniform(-0.3, 0.3, robot.n)
     J = robot.jacobian(q)
     r = rng.normal(size=6) * 1e-2
     ridx, aidx = np.arange(6), np.array([6])
-    a, b = reduced_step(J, r, ridx, aidx)
+    X, _ = solve_reduced(np.ascontiguousarray(J[:, ridx]),
+                         np.ascontiguousarray(np.column_stack([r, J[:, aidx]])))
+    a, b = X[:, 0], -X[:, 1:]          # delta_R = (J^R)^-1 r - (J^R)^-1 J^A delta_A
     for dA in (np.array([0.0]), np.array([0.3]), np.array([-1.2])):
         delta = np.empty(7)
         delta[aidx] = dA
         delta[ridx] = a + b @ dA
         np.testing.assert_allclose(J @ delta, r, atol=1e-12)
-    delta = partitioned_correction(J, r, q, q, robot, make_objective("M3", robot), 20.0)
+    ok, delta, _, _ = case2_correction(robot, J, r, q, q, make_objective("M3", robot))
+    assert ok
     np.testing.assert_allclose(J @ delta, r, atol=1e-10)
 
 
@@ -286,14 +289,14 @@ def test_random_seed_makes_restarts_reproducible(robots):
     for _ in range(5):
         T = robot.fk(robot.random_q(rng))
         seed = robot.random_q(rng)
-        kwargs = dict(seed=seed, mode="distance", timeout=5.0, max_restarts=20)
+        kwargs = dict(seed=seed, mode="distance", timeout=5.0, max_restarts=60)
         a = solve(robot, T, random_seed=7, **kwargs)
         b = solve(robot, T, random_seed=7, **kwargs)
         c = solve(robot, T, random_seed=8, **kwargs)
         assert a.success and b.success and c.success
         assert_solution(robot, a.q, T)
         np.testing.assert_array_equal(a.q, b.q)
-        assert a.iterations == b.iterations and a.restarts == b.restarts == 20
+        assert a.iterations == b.iterations and a.restarts == b.restarts == 60
         differ += a.iterations != c.iterations
     assert differ >= 1                          # another seed draws other restarts
 
