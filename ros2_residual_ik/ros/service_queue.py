@@ -1,0 +1,136 @@
+"""Admission control for the solve_ik service: a bounded queue in front of the solver
+workers, so that a request beyond capacity is answered "busy" quickly instead of waiting
+without bound or being dropped.
+
+A request is refused at once when ``capacity`` requests are already waiting. One that has
+waited ``max_wait`` seconds without a free worker is taken off the queue and answered busy
+by the queue's own reaper thread, so that no request waits longer than that, however long
+the solves in progress take. Every submitted job ends in exactly one of ``serve`` (on a
+worker) or ``shed`` (on the reaper, a worker, or ``close``). No ROS here.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional
+
+
+@dataclass
+class Job:
+    """One request: its payload and when it was taken off the DDS queue [monotonic s]."""
+
+    payload: Any
+    arrival: float = field(default_factory=time.monotonic)
+
+
+class ServiceQueue:
+    """``workers`` threads run ``serve(job)``; ``shed(job, reason)`` answers a job that
+    is not served ("queue full" at submit, "waited" past ``max_wait``, "shutdown")."""
+
+    def __init__(self, workers: int, capacity: int, max_wait: float,
+                 serve: Callable[[Job], None], shed: Callable[[Job, str], None],
+                 name: str = "service") -> None:
+        if workers < 1 or capacity < 1 or not max_wait > 0:
+            raise ValueError("workers and capacity must be >= 1 and max_wait > 0")
+        self.capacity = capacity
+        self.max_wait = max_wait
+        self._serve = serve
+        self._shed = shed
+        self._queue: deque[Job] = deque()
+        lock = threading.Lock()
+        self._cond = threading.Condition(lock)         # workers wait on this one
+        self._head = threading.Condition(lock)         # the reaper, for a new head
+        self._busy = 0          # jobs being served
+        self._closed = False
+        self._threads = [threading.Thread(target=self._work, name=f"{name}_worker_{k}",
+                                          daemon=True) for k in range(workers)]
+        self._threads.append(threading.Thread(target=self._reap, name=f"{name}_reaper",
+                                              daemon=True))
+        for t in self._threads:
+            t.start()
+
+    def submit(self, job: Job) -> Optional[str]:
+        """Queue ``job``; None, or the reason it was refused (then the caller answers it:
+        ``shed`` is not called for a refused job)."""
+        with self._cond:
+            if self._closed:
+                return "shutdown"
+            if len(self._queue) >= self.capacity:
+                return "queue full"
+            self._queue.append(job)
+            self._cond.notify()
+            if len(self._queue) == 1:
+                self._head.notify()     # the reaper sleeps until the head's deadline
+        return None
+
+    def pending(self) -> tuple[int, int]:
+        """(waiting, being served)."""
+        with self._cond:
+            return len(self._queue), self._busy
+
+    def close(self, timeout: float) -> bool:
+        """Refuse new jobs, shed the waiting ones, and wait up to ``timeout`` s for the
+        ones being served; True when none is left."""
+        with self._cond:
+            self._closed = True
+            waiting = list(self._queue)
+            self._queue.clear()
+            self._cond.notify_all()
+            self._head.notify_all()
+        for job in waiting:
+            self._shed(job, "shutdown")
+        end = time.monotonic() + timeout
+        with self._cond:
+            while self._busy and time.monotonic() < end:
+                self._cond.wait(max(0.0, end - time.monotonic()))
+            return self._busy == 0
+
+    def _take(self) -> tuple[Optional[Job], bool]:
+        """(job, expired) for a worker, waiting for one; (None, _) when closed."""
+        with self._cond:
+            while not self._queue and not self._closed:
+                self._cond.wait()
+            if self._closed:
+                return None, False
+            job = self._queue.popleft()
+            expired = time.monotonic() - job.arrival > self.max_wait
+            if not expired:
+                self._busy += 1
+            return job, expired
+
+    def _work(self) -> None:
+        while True:
+            job, expired = self._take()
+            if job is None:
+                return
+            if expired:
+                self._shed(job, "waited")
+                continue
+            try:
+                self._serve(job)
+            finally:
+                with self._cond:
+                    self._busy -= 1
+                    if self._closed:
+                        self._cond.notify_all()     # close() waits for the last one
+
+    def _reap(self) -> None:
+        """Shed the jobs at the head of the queue once they have waited ``max_wait``
+        (the queue is in arrival order, so only the head can be the first to expire)."""
+        while True:
+            expired = []
+            with self._cond:
+                if self._closed:
+                    return
+                now = time.monotonic()
+                while self._queue and now - self._queue[0].arrival > self.max_wait:
+                    expired.append(self._queue.popleft())
+                if not expired:
+                    wait = (self._queue[0].arrival + self.max_wait - now) if self._queue \
+                        else None
+                    self._head.wait(None if wait is None else wait + 1e-4)
+                    continue
+            for job in expired:
+                self._shed(job, "waited")
