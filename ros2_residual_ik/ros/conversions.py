@@ -56,9 +56,42 @@ def seconds_from_duration(d: Duration) -> float:
     return d.sec + d.nanosec * 1e-9
 
 
-def seed_from_joint_state(robot: Robot, js: JointState) -> np.ndarray:
+def shorten(text: str, limit: int = 64) -> str:
+    """``text`` as it may be echoed in an answer or a log line: at most ``limit``
+    characters, quoted, with the length of what was cut."""
+    text = str(text)
+    if len(text) <= limit:
+        return repr(text)
+    return f"{text[:limit]!r}... ({len(text)} characters)"
+
+
+def name_list(names: Sequence[str], most: int = 5) -> str:
+    """A list of (untrusted) names for a message: the first ``most``, each shortened."""
+    shown = ", ".join(shorten(n) for n in list(names)[:most])
+    return f"[{shown}{', ...' if len(names) > most else ''}] ({len(names)})" \
+        if len(names) > most else f"[{shown}]"
+
+
+def joint_state_size_error(js: JointState, limit: int) -> Optional[str]:
+    """Why a JointState carries more than ``limit`` entries in one of its arrays, or None."""
+    sizes = {"name": len(js.name), "position": len(js.position),
+             "velocity": len(js.velocity), "effort": len(js.effort)}
+    over = {k: v for k, v in sizes.items() if v > limit}
+    if not over:
+        return None
+    return (", ".join(f"{k} has {v} entries" for k, v in over.items())
+            + f" (limits.max_joint_state_length {limit})")
+
+
+def seed_from_joint_state(robot: Robot, js: JointState,
+                          max_length: Optional[int] = None) -> np.ndarray:
     """The seed of a request: positions by name (any order) or, without names, in the
-    robot's joint order. Raises InvalidSeedError naming what is wrong."""
+    robot's joint order. Raises InvalidSeedError naming what is wrong; a seed with more
+    than ``max_length`` entries in any array is refused before it is looked at."""
+    if max_length is not None:
+        error = joint_state_size_error(js, max_length)
+        if error:
+            raise InvalidSeedError(f"seed too long: {error}")
     positions = list(js.position)
     if not js.name:
         if len(positions) != robot.n:
@@ -73,8 +106,8 @@ def seed_from_joint_state(robot: Robot, js: JointState) -> np.ndarray:
         index = {name: i for i, name in enumerate(robot.joint_names)}
         unknown = [n for n in names if n not in index]
         if unknown:
-            raise InvalidSeedError(f"seed names unknown joints {unknown}; the robot has "
-                                   f"{robot.joint_names}")
+            raise InvalidSeedError(f"seed names unknown joints {name_list(unknown)}; the "
+                                   f"robot has {robot.joint_names}")
         if len(set(names)) != len(names):
             raise InvalidSeedError("seed names a joint twice")
         missing = [n for n in robot.joint_names if n not in names]

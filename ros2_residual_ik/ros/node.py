@@ -12,6 +12,9 @@ Interfaces (names relative to the node's namespace):
   publishes  joint_trajectory  trajectory_msgs/JointTrajectory (for joint_trajectory_controller)
   publishes  ~/stats           std_msgs/String, JSON counters once a second
 
+Every SUCCESS, answered or published, first passes ``guard.check_answer``: FK of the joints
+against the request's own pose, built independently of the solver's input path.
+
 The node is glue: parameters come from ``parameters``, message conversions from
 ``conversions``, IK from ``Solver`` and motion from ``plan_motion``.
 """
@@ -20,22 +23,22 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
-from rclpy.task import Future
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
@@ -47,13 +50,23 @@ from ..errors import (ConfigError, IKError, InvalidOptionError, InvalidSeedError
                       InvalidTargetError)
 from ..planning import PlanningError, plan_motion
 from ..robot import Robot
-from ..solver import MODES, Solver
+from ..solver import MODES, Solver, check_seed
 from . import parameters
-from .conversions import (fixed_frames_from_parameters, joint_trajectory, matrix_from_pose,
-                          seed_from_joint_state, stamp_seconds)
+from .conversions import (fixed_frames_from_parameters, joint_state_size_error,
+                          joint_trajectory, matrix_from_pose, seed_from_joint_state, shorten,
+                          stamp_seconds)
+from .guard import AnswerRejected, check_answer, guard_frames
+from .service_queue import Job, ServiceQueue
 
 NODE_NAME = "residual_ik"
+# Requests the executor takes off the DDS queue in one go (the others wait for the next).
+TAKE_BURST = 64
 Codes = SolveIK.Response
+# The codes a SolveIK answer may carry (README: Error codes). TIMED_OUT means "busy": the
+# request was not solved because the node was at capacity, or is shutting down.
+DOCUMENTED_CODES = (Codes.SUCCESS, Codes.NO_IK_SOLUTION, Codes.INVALID_GOAL_CONSTRAINTS,
+                    Codes.FRAME_TRANSFORM_FAILURE, Codes.INVALID_ROBOT_STATE,
+                    Codes.PLANNING_FAILED, Codes.TIMED_OUT, Codes.FAILURE)
 
 # One mapping from the core's named errors to SolveIK error codes.
 ERROR_CODES = {InvalidTargetError: Codes.INVALID_GOAL_CONSTRAINTS,
@@ -77,6 +90,15 @@ def request_error(exc: IKError) -> RequestError:
     return RequestError(Codes.FAILURE, str(exc))
 
 
+def start_state(robot: Robot, q: np.ndarray, tolerance: float) -> np.ndarray:
+    """The start of a solve and of its motion: the seed or joint state with each limited
+    joint clipped into its limits when it is at most ``tolerance`` outside (encoder noise,
+    as the solver treats a seed); further out raises InvalidSeedError. Continuous joints
+    are left as they are, so that the motion starts where the joint is."""
+    check_seed(robot, q, tolerance)
+    return np.where(robot.limited, np.clip(q, robot.lower, robot.upper), q)
+
+
 class JointStateCache:
     """The latest position of every configured joint, merged from (possibly partial)
     JointState messages, with the time each joint was last heard of."""
@@ -87,6 +109,11 @@ class JointStateCache:
         self.q = np.full(len(self.names), np.nan)
         self.stamp = np.full(len(self.names), -np.inf)
         self.lock = threading.Lock()
+
+    def reset(self) -> None:
+        """Forget every joint's time (the clock changed): nothing is fresh until heard."""
+        with self.lock:
+            self.stamp[:] = -np.inf
 
     def update(self, names, positions, now) -> int:
         """Merge one message; the number of configured joints it carried, -1 if bad."""
@@ -128,9 +155,11 @@ class ResidualIKNode(Node):
         self._solve_lock = threading.Lock()     # one solve at a time; guards the swap below
         self._solver: Solver | None = None
         self._state: JointStateCache | None = None
-        self._stats = dict.fromkeys(("service_calls", "targets_received", "targets_solved",
+        self._stats = dict.fromkeys(("service_calls", "service_answered", "service_succeeded",
+                                     "service_busy", "guard_rejections",
+                                     "targets_received", "targets_solved",
                                      "targets_superseded", "targets_stale", "targets_failed",
-                                     "trajectories_published"), 0)
+                                     "trajectories_published", "joint_states_refused"), 0)
         self._stats_lock = threading.Lock()
         self._last_goal = None          # end of the last published trajectory
         self._motion_end = -math.inf    # monotonic time that trajectory ends
@@ -144,11 +173,20 @@ class ResidualIKNode(Node):
             self._set_solver(self._build_solver(values))
         self._fixed_frames = fixed_frames_from_parameters(
             values.get("fixed_frames.names", []), values.get("fixed_frames.poses", []))
+        # The guard's own copy of the frames, built from the raw numbers by the oracle.
+        self._guard_frames = guard_frames(values.get("fixed_frames.names", []),
+                                          values.get("fixed_frames.poses", []))
+        self._worker_solvers = threading.local()   # each service worker's own Solver
+        self._deferred = {}             # id(response) -> request, until its header is known
+        self._in_service = 0            # solve_ik requests taken and not yet answered
+        self._in_service_lock = threading.Lock()
+        self._send_lock = threading.Lock()
+        self._last_state_msg = None     # clock time of the last joint_states message
+        self._state_was_stale = False
 
         state_group = MutuallyExclusiveCallbackGroup()
-        # Reentrant: requests are taken while one is being solved (the service worker
-        # orders them); a busy exclusive group made rclpy's executor spin on it.
-        service_group = ReentrantCallbackGroup()
+        # The service callback only files a request (the workers solve and answer it).
+        service_group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(JointState, "joint_states", self._on_joint_state,
                                  qos_profile_sensor_data, callback_group=state_group)
         self.create_subscription(PoseStamped, "target_pose", self._on_target,
@@ -157,9 +195,21 @@ class ResidualIKNode(Node):
         self._trajectory_pub = self.create_publisher(JointTrajectory, "joint_trajectory", 10)
         self._stats_pub = self.create_publisher(String, "~/stats", 10)
         self.create_timer(1.0, self._publish_stats, callback_group=state_group)
-        self._service_worker = ThreadPoolExecutor(max_workers=1,
-                                                  thread_name_prefix="residual_ik_service")
-        self.create_service(SolveIK, "solve_ik", self._on_solve, callback_group=service_group)
+        self._service_queue = ServiceQueue(
+            values["service.workers"], values["service.queue_size"],
+            values["service.max_queue_wait"], self._serve_job, self._shed_job,
+            name="residual_ik_service")
+        self._service = self.create_service(
+            SolveIK, "solve_ik", self._on_solve, callback_group=service_group,
+            qos_profile=QoSProfile(depth=values["service.qos_depth"],
+                                   history=HistoryPolicy.KEEP_LAST,
+                                   reliability=ReliabilityPolicy.RELIABLE))
+        # Every rclpy executor answers a request by calling the service's send_response
+        # with the request's header once the callback has returned. Intercepting that call
+        # gives the header, so that a worker can answer the request itself when its solve
+        # is done; the executor never waits on a solve, nor polls a pending coroutine.
+        self._send_response = self._service.send_response
+        self._service.send_response = self._on_send_response
         if is_urdf:
             latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                  reliability=ReliabilityPolicy.RELIABLE)
@@ -265,18 +315,64 @@ class ResidualIKNode(Node):
                 self._set_solver(solver)
             else:
                 self._solver = solver
+            self._service_queue.capacity = values["service.queue_size"]
+            self._service_queue.max_wait = values["service.max_queue_wait"]
+            if any(p.name == "use_sim_time" for p in changes) and self._state is not None:
+                # joint times were taken on the other clock: none is fresh until heard again
+                self._state.reset()
+                self._last_state_msg = None
         return SetParametersResult(successful=True)
 
     # -- inputs ---------------------------------------------------------------------------
+    def _now(self) -> float:
+        """Seconds on the node's clock: simulated time (/clock) with use_sim_time, else
+        monotonic time. Joint-state staleness and target ages are measured on it."""
+        clock = self.get_clock()
+        if clock.ros_time_is_active:
+            return clock.now().nanoseconds * 1e-9
+        return time.monotonic()
+
     def _on_joint_state(self, msg: JointState) -> None:
         state = self._state
-        if state is not None and state.update(msg.name, msg.position, time.monotonic()) < 0:
+        if state is None:
+            return
+        too_long = joint_state_size_error(msg, self._values["limits.max_joint_state_length"])
+        if too_long:
+            self._count("joint_states_refused")
+            self.get_logger().warning(f"joint_states message ignored: {too_long}",
+                                      throttle_duration_sec=5.0)
+            return
+        now = self._now()
+        if state.update(msg.name, msg.position, now) < 0:
+            self._count("joint_states_refused")
             self.get_logger().warning(
                 f"joint_states message with {len(msg.name)} names and {len(msg.position)} "
                 "positions ignored", throttle_duration_sec=5.0)
+            return
+        if self._state_was_stale:
+            self._state_was_stale = False
+            gap = "" if self._last_state_msg is None else \
+                f" after {now - self._last_state_msg:.3f} s without"
+            self.get_logger().info(f"joint_states are back{gap}; teleop resumes")
+        self._last_state_msg = now
+
+    def _watch_state(self) -> None:
+        """Warn once when joint_states stop arriving for longer than joint_state_timeout
+        (teleop then stops following targets until they are back)."""
+        limit = self._values["joint_state_timeout"]
+        last = self._last_state_msg
+        if self._state_was_stale or limit <= 0 or last is None:
+            return
+        silent = self._now() - last
+        if silent > limit:
+            self._state_was_stale = True
+            self.get_logger().warning(
+                f"joint_states stale: no message for {silent:.3f} s (joint_state_timeout "
+                f"{limit:g} s); teleop targets are not followed, and solve_ik needs a seed, "
+                "until joint_states are back")
 
     def _current_state(self) -> np.ndarray:
-        q, age, missing = self._state.snapshot(time.monotonic())
+        q, age, missing = self._state.snapshot(self._now())
         if missing:
             raise RequestError(Codes.INVALID_ROBOT_STATE,
                                f"no joint state yet for {missing} on joint_states; "
@@ -290,6 +386,7 @@ class ResidualIKNode(Node):
 
     def _target(self, robot: Robot, msg: PoseStamped) -> tuple[np.ndarray, str]:
         """The target as a 4x4 in the base frame, and a note about its normalisation."""
+        self._check_frame_id(msg.header.frame_id)
         T, note = matrix_from_pose(msg.pose)
         frame = msg.header.frame_id.lstrip("/")
         if frame in ("", robot.base_frame):
@@ -298,8 +395,46 @@ class ResidualIKNode(Node):
             return self._fixed_frames[frame] @ T, note
         known = [robot.base_frame] + sorted(self._fixed_frames)
         raise RequestError(Codes.FRAME_TRANSFORM_FAILURE,
-                           f"target frame {frame!r} is not the base frame; known frames: "
-                           f"{known} (no tf2 lookups)")
+                           f"target frame {shorten(frame)} is not the base frame; known "
+                           f"frames: {known} (no tf2 lookups)")
+
+    def _check_frame_id(self, frame_id: str) -> None:
+        limit = self._values["limits.max_frame_id_length"]
+        if len(frame_id) > limit:
+            raise RequestError(Codes.FRAME_TRANSFORM_FAILURE,
+                               f"target frame_id of {len(frame_id)} characters; at most "
+                               f"{limit} (limits.max_frame_id_length)")
+
+    # -- the last guard -------------------------------------------------------------------
+    def _guard_frame(self, robot: Robot, frame_id: str) -> np.ndarray:
+        """The pose in the base frame of the frame a request was given in, from the
+        guard's own table. A frame the guard does not know cannot pass it."""
+        frame = frame_id.lstrip("/")
+        if frame in ("", robot.base_frame):
+            return np.eye(4)
+        if frame in self._guard_frames:
+            return self._guard_frames[frame]
+        raise AnswerRejected(f"frame {shorten(frame)} is unknown to the guard")
+
+    def _verify(self, settings, robot: Robot, msg: PoseStamped, goal,
+                trajectory_positions=None) -> None:
+        """The last check before a SUCCESS (answered or published), on both paths: the
+        robot model is still the one solved for, and ``guard.check_answer`` holds for the
+        request's own PoseStamped. A mismatch is logged and raised as FAILURE."""
+        if self._robot is not robot:
+            raise RequestError(Codes.INVALID_ROBOT_STATE,
+                               "the robot model was replaced while this request was being "
+                               "solved (robot_description re-published); nothing was "
+                               "published; send the request again")
+        try:
+            check_answer(robot, settings, msg.pose,
+                         self._guard_frame(robot, msg.header.frame_id), goal,
+                         trajectory_positions)
+        except AnswerRejected as exc:
+            self._count("guard_rejections")
+            self.get_logger().error(f"internal error caught by the last guard, answer "
+                                    f"withheld: {exc}")
+            raise RequestError(Codes.FAILURE, f"internal error: {exc}") from None
 
     # -- output ---------------------------------------------------------------------------
     def _publish(self, robot: Robot, traj) -> JointTrajectory:
@@ -319,28 +454,84 @@ class ResidualIKNode(Node):
             return dict(self._stats)
 
     def _publish_stats(self) -> None:
+        self._watch_state()
         data = self.stats()
         if self.last_target_lag is not None:
             data["last_target_lag"] = self.last_target_lag
         self._stats_pub.publish(String(data=json.dumps(data)))
 
     # -- service --------------------------------------------------------------------------
-    async def _on_solve(self, request, response):
-        """Hand the request to the service worker thread and wait for it without holding
-        the executor, so that a long solve never delays the other callbacks."""
-        done = Future(executor=self.executor)
-        done.add_done_callback(lambda _: None)  # its scheduling wakes the executor
+    def _on_solve(self, request, response):
+        """Take a request off the queue: it is handed to a service worker as soon as its
+        header is known (``_on_send_response``), so the executor only files it."""
+        self._count("service_calls")
+        self._deferred[id(response)] = request
+        return response
 
-        def work():
+    def _on_send_response(self, response, header) -> None:
+        """The executor's call to answer a request: queue it for a worker, which answers
+        it, or answer it busy at once when the queue is full or the node stopping. Then
+        take the requests already waiting in DDS too (up to TAKE_BURST), so that a burst
+        costs the executor one wake-up, not one each."""
+        request = self._deferred.pop(id(response), None)
+        if request is None:          # not one of ours to defer
+            self._reply(response, header, taken=False)
+            return
+        self._file(request, response, header)
+        for _ in range(TAKE_BURST):
             try:
-                done.set_result(self._serve(request, response))
-            except BaseException as exc:  # _serve answers every error; keep the waiter
-                done.set_exception(exc)
-        self._service_worker.submit(work)
-        return await done
+                with self._service.handle:
+                    request, header = self._service.handle.service_take_request(
+                        SolveIK.Request)
+            except Exception:        # the service is being destroyed
+                return
+            if header is None:
+                return
+            self._count("service_calls")
+            self._file(request, SolveIK.Response(), header)
+
+    def _file(self, request, response, header) -> None:
+        with self._in_service_lock:
+            self._in_service += 1
+        refused = self._service_queue.submit(Job((request, response, header)))
+        if refused is not None:
+            self._reply(self._busy(response, refused), header)
+
+    def _reply(self, response, header, taken: bool = True) -> None:
+        try:
+            with self._send_lock:
+                self._send_response(response, header)
+        except Exception as exc:  # the node is being destroyed: nobody to answer
+            self.get_logger().warning(f"solve_ik answer not sent: {exc!r}")
+        finally:
+            if taken:
+                with self._in_service_lock:
+                    self._in_service -= 1
+
+    def _serve_job(self, job: Job) -> None:
+        request, response, header = job.payload
+        self._reply(self._serve(request, response), header)
+
+    def _shed_job(self, job: Job, reason: str) -> None:
+        request, response, header = job.payload
+        self._reply(self._busy(response, reason), header)
+
+    def _busy(self, response, reason: str):
+        """A TIMED_OUT answer: the request was not solved."""
+        queue = self._service_queue
+        why = {"queue full": f"{queue.capacity} requests already waiting "
+                             "(service.queue_size)",
+               "waited": f"no free worker within {queue.max_wait * 1e3:g} ms "
+                         "(service.max_queue_wait)",
+               "shutdown": "the node is shutting down"}[reason]
+        response.success = False
+        response.error_code = Codes.TIMED_OUT
+        response.message = f"busy, not solved: {why}; send it again later"
+        self._count("service_busy")
+        self._count("service_answered")
+        return response
 
     def _serve(self, request, response):
-        self._count("service_calls")
         t0 = time.perf_counter()
         try:
             try:
@@ -356,36 +547,56 @@ class ResidualIKNode(Node):
             response.success = False
             response.error_code = Codes.FAILURE
             response.message = f"internal error: {exc!r}"
+        if not response.success:
+            response.trajectory = JointTrajectory()   # only a SUCCESS carries a motion
+        if response.error_code == Codes.FAILURE:
+            response.solution = JointState()          # nothing to use in an internal error
         response.solve_time = response.solve_time or (time.perf_counter() - t0)
-        self.get_logger().debug(
-            f"solve_ik: code {response.error_code} in {response.solve_time * 1e3:.2f} ms, "
-            f"{response.iterations} it: {response.message}")
+        self._count("service_answered")
+        if response.success:
+            self._count("service_succeeded")
         return response
 
+    def _worker_solver(self) -> Solver | None:
+        """This service worker's own Solver with the node's current settings: each holds
+        its own scratch arrays, so workers solve side by side."""
+        base = self._solver
+        local = self._worker_solvers
+        if base is None:
+            return None
+        if getattr(local, "base", None) is not base:
+            local.base, local.solver = base, Solver(base.robot, **base.options)
+        return local.solver
+
     def _answer(self, request, response) -> None:
-        solver = self._solver
+        solver = self._worker_solver()
         if solver is None:
             raise RequestError(Codes.FAILURE, "no robot model yet (waiting for "
                                               "robot_description)")
         robot = solver.robot
-        limit = self._values["max_request_timeout"]
+        values = self._values
+        limit = values["max_request_timeout"]
         timeout = request.timeout
         if not math.isfinite(timeout) or timeout < 0 or timeout > limit:
             raise RequestError(Codes.INVALID_GOAL_CONSTRAINTS,
                                f"timeout {timeout!r} s is not in [0, {limit:g}] (0: default)")
         if request.mode and request.mode not in MODES:
             raise RequestError(Codes.INVALID_GOAL_CONSTRAINTS,
-                               f"mode {request.mode!r}; expected '' or one of "
+                               f"mode {shorten(request.mode)}; expected '' or one of "
                                f"{', '.join(MODES)}")
         options = {"mode": request.mode or None, "timeout": timeout or None,
                    "position_only": True if request.position_only else None}
         T, note = self._target(robot, request.target)
+        too_long = joint_state_size_error(request.seed, values["limits.max_joint_state_length"])
+        if too_long:
+            raise RequestError(Codes.INVALID_ROBOT_STATE, f"seed too long: {too_long}")
         if len(request.seed.position) == 0 and len(request.seed.name) == 0:
             seed = self._current_state()
         else:
             seed = seed_from_joint_state(robot, request.seed)
-        with self._solve_lock:
-            result = solver.solve(T, seed, **options)
+        solver = solver.with_options(**options)
+        seed = start_state(robot, seed, solver.settings.seed_limit_tolerance)
+        result = solver.solve(T, seed)
         response.solution.header.stamp = self.get_clock().now().to_msg()
         response.solution.name = robot.joint_names
         response.solution.position = result.q.tolist()
@@ -400,10 +611,14 @@ class ResidualIKNode(Node):
         message = result.message + (f"; {note}" if note else "")
         if request.publish_trajectory:
             with self._solve_lock:
-                plan = plan_motion(solver, seed, T, self._planning, goal=result.q, **options)
+                plan = plan_motion(solver, seed, T, self._planning, goal=result.q)
+                self._verify(solver.settings, robot, request.target, plan.goal,
+                             plan.trajectory.positions)
                 response.trajectory = self._publish(robot, plan.trajectory)
             response.solution.position = plan.goal.tolist()
             message += f"; trajectory of {plan.trajectory.duration:.3f} s published"
+        else:
+            self._verify(solver.settings, robot, request.target, result.q)
         response.success = True
         response.error_code = Codes.SUCCESS
         response.message = message
@@ -412,7 +627,7 @@ class ResidualIKNode(Node):
     def _on_target(self, msg: PoseStamped) -> None:
         with self._wake:
             superseded = self._pending is not None
-            self._pending = (msg, time.monotonic())
+            self._pending = (msg, time.monotonic(), self._now())
             self._wake.notify()
         self._count("targets_received")
         if superseded:
@@ -432,9 +647,9 @@ class ResidualIKNode(Node):
     def _teleop_work(self) -> None:
         """Solve the latest target (older ones were superseded) until the node stops."""
         while (pending := self._take_target()) is not None:
-            msg, received = pending
+            msg, received, received_clock = pending
             limit = self._values["target_max_age"]
-            age = time.monotonic() - received
+            age = self._now() - received_clock
             stamp = stamp_seconds(msg.header.stamp)
             if stamp is not None:
                 age = max(age, self.get_clock().now().nanoseconds * 1e-9 - stamp)
@@ -465,14 +680,17 @@ class ResidualIKNode(Node):
         robot = solver.robot
         T, _ = self._target(robot, msg)
         with self._solve_lock:
+            current = self._current_state()   # stale joint_states stop teleop here
             moving = self._last_goal is not None and time.monotonic() < self._motion_end
-            start = self._last_goal if moving else self._current_state()
+            start = start_state(robot, self._last_goal if moving else current,
+                                solver.settings.seed_limit_tolerance)
             result = solver.solve(T, start)
             if not result.success:
                 raise RequestError(Codes.NO_IK_SOLUTION,
                                    f"no IK solution ({result.status.value}): "
                                    f"{result.message}")
             plan = plan_motion(solver, start, T, self._planning, goal=result.q)
+            self._verify(solver.settings, robot, msg, plan.goal, plan.trajectory.positions)
             self._publish(robot, plan.trajectory)
         self.last_target_lag = time.monotonic() - received
         self._count("targets_solved")
@@ -483,8 +701,23 @@ class ResidualIKNode(Node):
             self._wake.notify_all()
         if self._worker.is_alive() and self._worker is not threading.current_thread():
             self._worker.join(timeout=2.0)
-        self._service_worker.shutdown(wait=False, cancel_futures=True)
+        self._service_queue.close(timeout=0.0)
         return super().destroy_node()
+
+    def drain(self, executor, timeout: float) -> bool:
+        """Stop taking new work and answer what was taken: queued requests are answered
+        busy (shutting down), the ones being solved finish (up to ``timeout`` s), and the
+        executor is spun until every answer has been sent. True when none was left."""
+        closer = threading.Thread(target=self._service_queue.close, args=(timeout,),
+                                  daemon=True)
+        closer.start()
+        end = time.monotonic() + timeout + 1.0
+        while (closer.is_alive() or self._in_service > 0) and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)   # new requests are answered busy
+        for _ in range(5):
+            executor.spin_once(timeout_sec=0.01)
+        time.sleep(0.1)       # let DDS hand the last answers over before the node goes
+        return self._in_service == 0
 
 
 def _params_file_dirs(args) -> list[str]:
@@ -495,10 +728,20 @@ def _params_file_dirs(args) -> list[str]:
 
 def main(args=None) -> int:
     try:
-        rclpy.init(args=args)
+        # SIGINT and SIGTERM are the node's own (below): it answers what it has taken
+        # before it stops, instead of rclpy shutting the context under a running solve.
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:
         print(f"[{NODE_NAME}] cannot initialise ROS: {exc}", file=sys.stderr)
         return 2
+    stop = threading.Event()
+
+    def request_stop(signum, frame):
+        if stop.is_set():        # a second signal: stop waiting for solves in progress
+            raise KeyboardInterrupt
+        stop.set()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, request_stop)
     logger = rclpy.logging.get_logger(NODE_NAME)
     try:
         node = ResidualIKNode(config_dirs=_params_file_dirs(args or sys.argv))
@@ -518,13 +761,22 @@ def main(args=None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
+        # spin_once with a timeout, so that a signal is seen within 0.1 s
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        if stop.is_set():
+            grace = node._values["max_request_timeout"] + 0.5
+            logger.info(f"stopping: answering the requests taken (waiting up to {grace:g} s "
+                        "for solves in progress)")
+            if not node.drain(executor, grace):
+                logger.warning("stopped with requests still being solved")
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
+    logger.info("stopped")
     return 0
 
 

@@ -46,6 +46,23 @@ def count(v) -> Optional[str]:
         else f"must be an integer >= 1, got {v!r}"
 
 
+def count_up_to(limit: int) -> Check:
+    """An integer in [1, limit]: the bounds on what a message or a setting may make the
+    node allocate."""
+    def check(v) -> Optional[str]:
+        return None if isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= limit \
+            else f"must be an integer in [1, {limit}], got {v!r}"
+    check.constraint = f"integer in [1, {limit}]"
+    return check
+
+
+def period(v) -> Optional[str]:
+    """A trajectory sample period: at least 1 ms (a 1 kHz controller), so that one motion
+    cannot ask for millions of points."""
+    return None if _number(v) and 1e-3 <= v <= 1.0 else \
+        f"must lie in [0.001, 1] s, got {v!r}"
+
+
 def text(v) -> Optional[str]:
     return None if isinstance(v, str) else f"must be a string, got {v!r}"
 
@@ -55,7 +72,8 @@ def anything(v) -> Optional[str]:
 
 
 CONSTRAINTS = {positive: "> 0", non_negative: ">= 0 (0: off)", fraction: "in (0, 1]",
-               boolean: "true | false", count: "integer >= 1", text: "", anything: ""}
+               boolean: "true | false", count: "integer >= 1", text: "", anything: "",
+               period: "in [0.001, 1]"}
 
 
 @dataclass(frozen=True)
@@ -74,7 +92,8 @@ class ParameterSpec:
         return ParameterDescriptor(
             name=self.name, description=self.description, read_only=self.read_only,
             type=kind or ParameterType.PARAMETER_NOT_SET, dynamic_typing=kind is None,
-            additional_constraints=CONSTRAINTS.get(self.check, ""))
+            additional_constraints=CONSTRAINTS.get(
+                self.check, getattr(self.check, "constraint", "")))
 
 
 NODE_PARAMETERS = [
@@ -86,16 +105,36 @@ NODE_PARAMETERS = [
                   "ask for", positive),
     ParameterSpec("robot_description", "", "URDF text, used when kinematics is 'urdf'; a "
                   "change reloads the robot", text),
+    # -- load: the solve_ik service's queue (README: Load and busy answers) --
+    ParameterSpec("service.qos_depth", 10, "depth of the solve_ik request queue in DDS "
+                  "(reliable, keep last; 10 as ROS's default): requests beyond it while the "
+                  "node cannot take them off are lost in DDS, unseen by the node; a deeper "
+                  "queue loses fewer in a burst but lets them wait longer",
+                  count_up_to(100_000), read_only=True),
+    ParameterSpec("service.workers", 1, "threads that solve SolveIK requests, each with "
+                  "its own solver", count_up_to(64), read_only=True),
+    ParameterSpec("service.queue_size", 16, "requests that may wait for a worker; one "
+                  "more is answered TIMED_OUT (busy) at once", count_up_to(100_000)),
+    ParameterSpec("service.max_queue_wait", 0.02, "a request that has waited this long "
+                  "[s] for a worker is answered TIMED_OUT (busy)", positive),
+    # -- input bounds (README: Error codes) --
+    ParameterSpec("limits.max_frame_id_length", 256, "longest header.frame_id accepted; "
+                  "a longer one is answered FRAME_TRANSFORM_FAILURE", count_up_to(1_000_000)),
+    ParameterSpec("limits.max_joint_state_length", 256, "most entries in any array of a "
+                  "seed or a joint_states message; a longer seed is answered "
+                  "INVALID_ROBOT_STATE, a longer joint_states message is ignored",
+                  count_up_to(1_000_000)),
 ]
 
 _TRAJECTORY_TEXT = {
-    "sample_period": ("trajectory sample period [s]", positive),
+    "sample_period": ("trajectory sample period [s]", period),
     "velocity_scaling": ("fraction of max_velocity to use", fraction),
     "acceleration_scaling": ("fraction of max_acceleration to use", fraction),
     "cartesian": ("true: move the tip along a straight line (lerp + slerp)", boolean),
     "cartesian_step": ("largest translation between Cartesian waypoints [m]", positive),
     "cartesian_angle_step": ("largest rotation between Cartesian waypoints [rad]", positive),
-    "cartesian_max_waypoints": ("refuse straight lines needing more waypoints", count),
+    "cartesian_max_waypoints": ("refuse straight lines needing more waypoints",
+                                count_up_to(100_000)),
     "max_joint_jump": ("largest joint change between Cartesian waypoints [rad or m]; a "
                        "bigger one is a branch jump and is refused", positive),
 }
