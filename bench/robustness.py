@@ -193,15 +193,18 @@ def request_pose(ctx, request):
 
 
 def trajectory_problems(robot, msg) -> list:
-    """Why a JointTrajectory breaks the controller's rules or the robot's limits."""
+    """Why a JointTrajectory breaks the controller's rules or the robot's limits: every
+    point finite, within the position limits, its velocity and acceleration within the
+    robot's; time_from_start from 0 and strictly increasing; the last point at rest."""
     problems = []
     if list(msg.joint_names) != robot.joint_names:
         return [f"joint_names {list(msg.joint_names)[:8]}"]
     if not msg.points:
         return ["no points"]
-    last_t = 0.0
-    vmax = robot.max_velocity * (1 + 1e-9) + 1e-12
-    amax = robot.max_acceleration * (1 + 1e-9) + 1e-12
+    last_t = -1.0
+    # Ruckig's profiles meet the limits to its own numeric precision (seen: 3e-8 above)
+    vmax = robot.max_velocity * (1 + 1e-6)
+    amax = robot.max_acceleration * (1 + 1e-6)
     for k, point in enumerate(msg.points):
         t = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
         q, v, a = (np.array(x, dtype=float) for x in (point.positions, point.velocities,
@@ -214,8 +217,10 @@ def trajectory_problems(robot, msg) -> list:
         elif limit_excess(robot, q) > 1e-9:
             problems.append(f"point {k}: {limit_excess(robot, q):.3g} outside a limit")
         elif np.any(np.abs(v) > vmax) or np.any(np.abs(a) > amax):
-            problems.append(f"point {k}: above a velocity or acceleration limit")
-        if not t > last_t:
+            problems.append(f"point {k}: velocity {np.max(np.abs(v) / robot.max_velocity):.9g}"
+                            f" or acceleration {np.max(np.abs(a) / robot.max_acceleration):.9g}"
+                            " times the limit")
+        if (k == 0 and t < 0.0) or (k > 0 and not t > last_t):
             problems.append(f"point {k}: time_from_start {t} not increasing")
         last_t = t
     if np.any(np.array(msg.points[-1].velocities) != 0.0):
@@ -263,8 +268,8 @@ def answer_problems(ctx, request, response, over_dds=True) -> tuple[list, dict]:
         if request.publish_trajectory:
             bad = trajectory_problems(robot, response.trajectory)
             problems += [f"trajectory: {b}" for b in bad]
-            if not bad and not np.allclose(robot.wrap(response.trajectory.points[-1].positions),
-                                           robot.wrap(q), atol=1e-9):
+            end = robot.wrap(response.trajectory.points[-1].positions)
+            if not bad and np.max(np.abs(end - robot.wrap(q))) > 1e-6:
                 problems.append("trajectory does not end on the solution")
         elif response.trajectory.points:
             problems.append("a trajectory that was not asked for")

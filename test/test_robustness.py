@@ -99,12 +99,16 @@ class Calls:
 
 # -- the last guard ------------------------------------------------------------------------
 
-def transposed_rotation(real):
-    """A conversion bug: the rotation of the target transposed (R^T for R)."""
+def turned_rotation(real, angle=0.02):
+    """A subtle conversion bug: the target's rotation turned by ``angle`` about its z axis
+    (small enough that teleop's branch-jump check lets the motion through to the guard)."""
+    c, s_ = np.cos(angle), np.sin(angle)
+    Rz = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+
     def convert(pose):
         T, note = real(pose)
         T = T.copy()
-        T[:3, :3] = T[:3, :3].T
+        T[:3, :3] = T[:3, :3] @ Rz
         return T, note
     return convert
 
@@ -114,7 +118,7 @@ def test_guard_withholds_the_success_a_conversion_bug_would_give(ik, monkeypatch
     T = goal(robot)
     assert_good_solution(robot, ik.call(request_for(T, seed=Q_HOME)), T)
     monkeypatch.setattr(node_module, "matrix_from_pose",
-                        transposed_rotation(node_module.matrix_from_pose))
+                        turned_rotation(node_module.matrix_from_pose))
     before, traj = ik.node.stats(), ik.traj_count()
     for publish in (False, True):
         res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=publish))
@@ -135,7 +139,7 @@ def test_guard_withholds_the_teleop_trajectory_a_conversion_bug_would_give(ik, m
     ik.hold_state(Q_HOME)
     assert wait_for(lambda: ik.target_pub.get_subscription_count() > 0)
     monkeypatch.setattr(node_module, "matrix_from_pose",
-                        transposed_rotation(node_module.matrix_from_pose))
+                        turned_rotation(node_module.matrix_from_pose))
     before, traj = ik.node.stats(), ik.traj_count()
     msg = pose_msg(goal(robot))
     msg.header.stamp = ik.client_node.get_clock().now().to_msg()
@@ -507,7 +511,7 @@ def test_simulated_time_drives_stamps_staleness_and_target_age(context):
         def state_arrived():
             h.publish_state(Q_HOME)
             time.sleep(0.02)
-            q, age, missing = h.node._state.snapshot(h.node._now())
+            q, age, missing = h.node._state.snapshot(h.node._now_seconds())
             return not missing and np.allclose(q, Q_HOME)
         assert wait_for(state_arrived)
         res = h.call(request_for(T))

@@ -29,6 +29,9 @@ ROUNDING = 1e-12
 # Trajectory points may lie this far outside a limit (the limit tests in the node tests
 # use the same bound; the samples are exact to far better than this).
 LIMIT_SLACK = 1e-9
+# The last trajectory point may differ from the answer's joints by this much [rad or m]:
+# a jerk-limited motion from a moving state ends on its goal to about 1e-8 (seen: 5e-9).
+END_SLACK = 1e-6
 
 
 class AnswerRejected(IKError):
@@ -84,13 +87,18 @@ def tolerances(settings: Settings) -> tuple[float, Optional[float]]:
 
 def check_answer(robot: Robot, settings: Settings, pose, frame_pose: np.ndarray,
                  goal: Sequence[float],
-                 trajectory_positions: Optional[np.ndarray] = None) -> None:
+                 trajectory_positions: Optional[np.ndarray] = None,
+                 bound: Optional[float] = None) -> None:
     """Raise AnswerRejected unless FK of ``goal`` reaches the request's own ``pose`` (a
     geometry_msgs/Pose in the frame whose base-frame pose is ``frame_pose``) within the
-    solver's tolerance, ``goal`` lies within the limits, and, when given, every trajectory
-    point is finite and within the limits and the last one is ``goal`` (wrapped)."""
+    solver's tolerance (or within ``bound`` [m and rad] for a goal known to be
+    approximate), ``goal`` lies within the limits, and, when given, every trajectory point
+    is finite and within the limits and the last one is ``goal`` (wrapped)."""
     T = request_target(pose, frame_pose)
     position_tol, rotation_tol = tolerances(settings)
+    if bound is not None:
+        position_tol = bound
+        rotation_tol = None if rotation_tol is None else bound
     q = np.asarray(goal, dtype=float).reshape(-1)
     if q.shape != (robot.n,) or not np.all(np.isfinite(q)):
         raise AnswerRejected(f"the answer has {q.size} values or is not finite")
@@ -120,5 +128,7 @@ def check_answer(robot: Robot, settings: Settings, pose, frame_pose: np.ndarray,
                       np.max(points[:, lim] - robot.upper[lim], initial=0.0)))
     if worst > LIMIT_SLACK:
         raise AnswerRejected(f"a trajectory point lies {worst:.3g} outside a joint limit")
-    if float(np.max(np.abs(robot.wrap(points[-1]) - robot.wrap(q)))) > 1e-9:
-        raise AnswerRejected("the trajectory does not end on the answer's joints")
+    off = float(np.max(np.abs(robot.wrap(points[-1]) - robot.wrap(q))))
+    if off > END_SLACK:
+        raise AnswerRejected(f"the trajectory does not end on the answer's joints "
+                             f"({off:.3g} off)")

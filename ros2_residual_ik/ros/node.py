@@ -48,9 +48,10 @@ from ros2_residual_ik_interfaces.srv import SolveIK
 from ..config import config_dirs, robot_from_parameters
 from ..errors import (ConfigError, IKError, InvalidOptionError, InvalidSeedError,
                       InvalidTargetError)
-from ..planning import PlanningError, plan_motion
+from ..planning import CommandTimeline, PlanningError, plan_motion
 from ..robot import Robot
 from ..solver import MODES, Solver, check_seed
+from ..trajectory import MotionState
 from . import parameters
 from .conversions import (fixed_frames_from_parameters, joint_state_size_error,
                           joint_trajectory, matrix_from_pose, seed_from_joint_state, shorten,
@@ -100,13 +101,15 @@ def start_state(robot: Robot, q: np.ndarray, tolerance: float) -> np.ndarray:
 
 
 class JointStateCache:
-    """The latest position of every configured joint, merged from (possibly partial)
-    JointState messages, with the time each joint was last heard of."""
+    """The latest position (and velocity, when given) of every configured joint, merged
+    from (possibly partial) JointState messages, with the time each joint was last heard
+    of."""
 
     def __init__(self, joint_names):
         self.names = list(joint_names)
         self.index = {name: i for i, name in enumerate(self.names)}
         self.q = np.full(len(self.names), np.nan)
+        self.dq = np.zeros(len(self.names))
         self.stamp = np.full(len(self.names), -np.inf)
         self.lock = threading.Lock()
 
@@ -115,27 +118,35 @@ class JointStateCache:
         with self.lock:
             self.stamp[:] = -np.inf
 
-    def update(self, names, positions, now) -> int:
+    def update(self, names, positions, now, velocities=()) -> int:
         """Merge one message; the number of configured joints it carried, -1 if bad."""
         if len(names) != len(positions):
             return -1
+        with_velocity = len(velocities) == len(names)
         hit = 0
         with self.lock:
-            for name, value in zip(names, positions):
+            for k, (name, value) in enumerate(zip(names, positions)):
                 i = self.index.get(name)
                 if i is not None and math.isfinite(value):
                     self.q[i] = value
+                    v = velocities[k] if with_velocity else 0.0
+                    self.dq[i] = v if math.isfinite(v) else 0.0
                     self.stamp[i] = now
                     hit += 1
         return hit
 
     def snapshot(self, now):
         """(q, age of the oldest joint [s], names never received)."""
+        q, _, age, missing = self.snapshot_with_velocity(now)
+        return q, age, missing
+
+    def snapshot_with_velocity(self, now):
+        """(q, dq, age of the oldest joint [s], names never received)."""
         with self.lock:
-            q = self.q.copy()
+            q, dq = self.q.copy(), self.dq.copy()
             oldest = float(np.min(self.stamp))
             missing = [self.names[i] for i in np.flatnonzero(~np.isfinite(self.stamp))]
-        return q, (now - oldest if not missing else math.inf), missing
+        return q, dq, (now - oldest if not missing else math.inf), missing
 
 
 class ResidualIKNode(Node):
@@ -159,10 +170,11 @@ class ResidualIKNode(Node):
                                      "service_busy", "guard_rejections",
                                      "targets_received", "targets_solved",
                                      "targets_superseded", "targets_stale", "targets_failed",
-                                     "trajectories_published", "joint_states_refused"), 0)
+                                     "targets_unreachable", "targets_branch_jump",
+                                     "targets_approximate", "trajectories_published",
+                                     "joint_states_refused"), 0)
         self._stats_lock = threading.Lock()
-        self._last_goal = None          # end of the last published trajectory
-        self._motion_end = -math.inf    # monotonic time that trajectory ends
+        self._timeline = CommandTimeline()   # what the controller was last sent
         self.last_target_lag = None     # receive -> publish of the last teleop target [s]
 
         if values.get("kinematics") is None and values.get("robot_description"):
@@ -273,8 +285,7 @@ class ResidualIKNode(Node):
         self.get_logger().info(f"solver ready in {time.monotonic() - t0:.1f} s")
         if self._robot is None or self._robot.joint_names != robot.joint_names:
             self._state = JointStateCache(robot.joint_names)
-        self._last_goal = None
-        self._motion_end = -math.inf
+        self._timeline.clear()
         self._solver = solver
         self.get_logger().info(f"robot {robot.name}: {robot.n} joints {robot.joint_names}, "
                                f"{robot.base_frame} -> {robot.tip_frame}")
@@ -324,9 +335,10 @@ class ResidualIKNode(Node):
         return SetParametersResult(successful=True)
 
     # -- inputs ---------------------------------------------------------------------------
-    def _now(self) -> float:
+    def _now_seconds(self) -> float:
         """Seconds on the node's clock: simulated time (/clock) with use_sim_time, else
-        monotonic time. Joint-state staleness and target ages are measured on it."""
+        monotonic time (immune to wall-clock steps). Joint-state staleness and target
+        ages are measured on it."""
         clock = self.get_clock()
         if clock.ros_time_is_active:
             return clock.now().nanoseconds * 1e-9
@@ -342,8 +354,8 @@ class ResidualIKNode(Node):
             self.get_logger().warning(f"joint_states message ignored: {too_long}",
                                       throttle_duration_sec=5.0)
             return
-        now = self._now()
-        if state.update(msg.name, msg.position, now) < 0:
+        now = self._now_seconds()
+        if state.update(msg.name, msg.position, now, msg.velocity) < 0:
             self._count("joint_states_refused")
             self.get_logger().warning(
                 f"joint_states message with {len(msg.name)} names and {len(msg.position)} "
@@ -363,7 +375,7 @@ class ResidualIKNode(Node):
         last = self._last_state_msg
         if self._state_was_stale or limit <= 0 or last is None:
             return
-        silent = self._now() - last
+        silent = self._now_seconds() - last
         if silent > limit:
             self._state_was_stale = True
             self.get_logger().warning(
@@ -372,7 +384,10 @@ class ResidualIKNode(Node):
                 "until joint_states are back")
 
     def _current_state(self) -> np.ndarray:
-        q, age, missing = self._state.snapshot(self._now())
+        return self._measured_state().position
+
+    def _measured_state(self) -> MotionState:
+        q, dq, age, missing = self._state.snapshot_with_velocity(self._now_seconds())
         if missing:
             raise RequestError(Codes.INVALID_ROBOT_STATE,
                                f"no joint state yet for {missing} on joint_states; "
@@ -382,7 +397,14 @@ class ResidualIKNode(Node):
             raise RequestError(Codes.INVALID_ROBOT_STATE,
                                f"joint state is stale: {age:.3f} s old (joint_state_timeout "
                                f"{limit:g} s); publish joint_states or send a seed")
-        return q
+        solver = self._solver
+        if solver is not None and solver.robot.n == q.size:
+            try:   # encoder noise just outside a limit is clipped, as for a seed
+                q = start_state(solver.robot, q, solver.settings.seed_limit_tolerance)
+            except InvalidSeedError as exc:
+                raise RequestError(Codes.INVALID_ROBOT_STATE,
+                                   f"joint state on joint_states: {exc}") from None
+        return MotionState(q, dq, np.zeros_like(q))
 
     def _target(self, robot: Robot, msg: PoseStamped) -> tuple[np.ndarray, str]:
         """The target as a 4x4 in the base frame, and a note about its normalisation."""
@@ -417,10 +439,11 @@ class ResidualIKNode(Node):
         raise AnswerRejected(f"frame {shorten(frame)} is unknown to the guard")
 
     def _verify(self, settings, robot: Robot, msg: PoseStamped, goal,
-                trajectory_positions=None) -> None:
+                trajectory_positions=None, bound: float | None = None) -> None:
         """The last check before a SUCCESS (answered or published), on both paths: the
         robot model is still the one solved for, and ``guard.check_answer`` holds for the
-        request's own PoseStamped. A mismatch is logged and raised as FAILURE."""
+        request's own PoseStamped (within ``bound`` instead of the solver's tolerance for
+        an approximate teleop goal). A mismatch is logged and raised as FAILURE."""
         if self._robot is not robot:
             raise RequestError(Codes.INVALID_ROBOT_STATE,
                                "the robot model was replaced while this request was being "
@@ -429,7 +452,7 @@ class ResidualIKNode(Node):
         try:
             check_answer(robot, settings, msg.pose,
                          self._guard_frame(robot, msg.header.frame_id), goal,
-                         trajectory_positions)
+                         trajectory_positions, bound)
         except AnswerRejected as exc:
             self._count("guard_rejections")
             self.get_logger().error(f"internal error caught by the last guard, answer "
@@ -437,13 +460,49 @@ class ResidualIKNode(Node):
             raise RequestError(Codes.FAILURE, f"internal error: {exc}") from None
 
     # -- output ---------------------------------------------------------------------------
-    def _publish(self, robot: Robot, traj) -> JointTrajectory:
-        msg = joint_trajectory(robot.joint_names, traj, self._planning.sample_period)
+    def _now(self) -> int:
+        """The node's clock [ns] (ROS time: follows /clock with use_sim_time)."""
+        return self.get_clock().now().nanoseconds
+
+    def _takeover(self, now: int) -> int:
+        return now + int(round(self._planning.replan_lead * 1e9))
+
+    def _reference_state(self, now: int, takeover: int,
+                         seed: np.ndarray | None = None) -> MotionState:
+        """Where the controller's command will be at ``takeover``: on the running
+        trajectory, else at the end of the last one while joint_states agree with it,
+        else the measured state (with its velocities when joint_states carry them), else
+        a request's ``seed`` at rest."""
+        if self._timeline.running(now):
+            return self._timeline.state_at(takeover)
+        try:
+            measured = self._measured_state()
+        except RequestError:
+            if seed is None:
+                raise
+            return MotionState.at_rest(seed)
+        end = self._timeline.state_at(takeover)
+        if end is not None and np.max(np.abs(end.position - measured.position)) \
+                <= self._planning.state_tolerance:
+            return end
+        return measured
+
+    def _move(self, solver: Solver, target: np.ndarray, goal: np.ndarray, now: int,
+              takeover: int, reference: MotionState, request_pose: PoseStamped,
+              bound: float | None = None, **options) -> tuple:
+        """Plan from ``reference`` to ``goal`` and send it: the running trajectory until
+        ``takeover``, then the new motion, stamped ``now``, once the last guard has passed
+        it against ``request_pose`` (within ``bound`` for an approximate teleop goal, else
+        the solver's tolerance). (plan, message)"""
+        plan = plan_motion(solver, reference, target, self._planning, goal=goal, **options)
+        traj = self._timeline.prefix(now, takeover, reference).then(plan.trajectory)
+        self._verify(solver.with_options(**options).settings, solver.robot, request_pose,
+                     plan.goal, traj.positions, bound)
+        msg = joint_trajectory(solver.robot.joint_names, traj, now)
         self._trajectory_pub.publish(msg)
-        self._last_goal = traj.positions[-1].copy()
-        self._motion_end = time.monotonic() + traj.duration
+        self._timeline.sent(now, traj)
         self._count("trajectories_published")
-        return msg
+        return plan, msg
 
     def _count(self, key: str, k: int = 1) -> None:
         with self._stats_lock:
@@ -611,12 +670,13 @@ class ResidualIKNode(Node):
         message = result.message + (f"; {note}" if note else "")
         if request.publish_trajectory:
             with self._solve_lock:
-                plan = plan_motion(solver, seed, T, self._planning, goal=result.q)
-                self._verify(solver.settings, robot, request.target, plan.goal,
-                             plan.trajectory.positions)
-                response.trajectory = self._publish(robot, plan.trajectory)
+                now = self._now()
+                takeover = self._takeover(now)
+                plan, response.trajectory = self._move(
+                    solver, T, result.q, now, takeover,
+                    self._reference_state(now, takeover, seed), request.target, **options)
             response.solution.position = plan.goal.tolist()
-            message += f"; trajectory of {plan.trajectory.duration:.3f} s published"
+            message += f"; motion of {plan.trajectory.duration:.3f} s published"
         else:
             self._verify(solver.settings, robot, request.target, result.q)
         response.success = True
@@ -627,7 +687,7 @@ class ResidualIKNode(Node):
     def _on_target(self, msg: PoseStamped) -> None:
         with self._wake:
             superseded = self._pending is not None
-            self._pending = (msg, time.monotonic(), self._now())
+            self._pending = (msg, time.monotonic(), self._now_seconds())
             self._wake.notify()
         self._count("targets_received")
         if superseded:
@@ -649,7 +709,7 @@ class ResidualIKNode(Node):
         while (pending := self._take_target()) is not None:
             msg, received, received_clock = pending
             limit = self._values["target_max_age"]
-            age = self._now() - received_clock
+            age = self._now_seconds() - received_clock
             stamp = stamp_seconds(msg.header.stamp)
             if stamp is not None:
                 age = max(age, self.get_clock().now().nanoseconds * 1e-9 - stamp)
@@ -674,26 +734,48 @@ class ResidualIKNode(Node):
                                         throttle_duration_sec=1.0)
 
     def _follow(self, msg: PoseStamped, received: float) -> None:
+        """Move to a teleop target from the commanded state, blending into the running
+        motion. A target without a solution keeps the last reachable goal; a solution on
+        another branch (a jump above trajectory.max_joint_jump) is refused."""
         solver = self._solver
         if solver is None:
             raise RequestError(Codes.FAILURE, "no robot model yet")
         robot = solver.robot
         T, _ = self._target(robot, msg)
         with self._solve_lock:
-            current = self._current_state()   # stale joint_states stop teleop here
-            moving = self._last_goal is not None and time.monotonic() < self._motion_end
-            start = start_state(robot, self._last_goal if moving else current,
-                                solver.settings.seed_limit_tolerance)
-            result = solver.solve(T, start)
-            if not result.success:
-                raise RequestError(Codes.NO_IK_SOLUTION,
-                                   f"no IK solution ({result.status.value}): "
-                                   f"{result.message}")
-            plan = plan_motion(solver, start, T, self._planning, goal=result.q)
-            self._verify(solver.settings, robot, msg, plan.goal, plan.trajectory.positions)
-            self._publish(robot, plan.trajectory)
+            now = self._now()
+            self._measured_state()   # stale joint_states stop teleop, even mid-motion
+            takeover = self._takeover(now)
+            reference = self._reference_state(now, takeover)
+            result = solver.solve(T, robot.wrap(reference.position))
+            if not result.success and not self._approximate(result):
+                self._count("targets_unreachable")
+                self.get_logger().warning(
+                    f"target_pose unreachable ({result.message}); keeping the last "
+                    f"reachable goal", throttle_duration_sec=1.0)
+                return
+            jump = np.abs(robot.joint_distance(reference.position, result.q))
+            j = int(np.argmax(jump))
+            if jump[j] > self._planning.max_joint_jump:
+                self._count("targets_branch_jump")
+                self.get_logger().warning(
+                    f"target_pose refused: its solution moves {robot.joint_names[j]} by "
+                    f"{jump[j]:.3g} (trajectory.max_joint_jump "
+                    f"{self._planning.max_joint_jump:g}); another branch",
+                    throttle_duration_sec=1.0)
+                return
+            bound = None if result.success else self._values["teleop.approximate_max_error"]
+            self._move(solver, T, result.q, now, takeover, reference, msg, bound)
         self.last_target_lag = time.monotonic() - received
         self._count("targets_solved")
+
+    def _approximate(self, result) -> bool:
+        bound = self._values["teleop.approximate_max_error"]
+        ok = (self._values["teleop.approximate"] and result.position_error <= bound
+              and result.orientation_error <= bound)
+        if ok:
+            self._count("targets_approximate")
+        return ok
 
     def destroy_node(self):
         with self._wake:

@@ -3,10 +3,12 @@ workers, so that a request beyond capacity is answered "busy" quickly instead of
 without bound or being dropped.
 
 A request is refused at once when ``capacity`` requests are already waiting. One that has
-waited ``max_wait`` seconds without a free worker is taken off the queue and answered busy
-by the queue's own reaper thread, so that no request waits longer than that, however long
-the solves in progress take. Every submitted job ends in exactly one of ``serve`` (on a
-worker) or ``shed`` (on the reaper, a worker, or ``close``). No ROS here.
+waited ``max_wait`` seconds while every worker was busy is taken off the queue and answered
+busy by the queue's own reaper thread, so that no request waits longer than that, however
+long the solves in progress take. (While a worker is free, a request is never shed: a late
+wake-up of that worker is scheduling delay, not a lack of capacity.) Every submitted job
+ends in exactly one of ``serve`` (on a worker) or ``shed`` (on the reaper or ``close``).
+No ROS here.
 """
 from __future__ import annotations
 
@@ -43,6 +45,7 @@ class ServiceQueue:
         self._cond = threading.Condition(lock)         # workers wait on this one
         self._head = threading.Condition(lock)         # the reaper, for a new head
         self._busy = 0          # jobs being served
+        self._workers = workers
         self._closed = False
         self._threads = [threading.Thread(target=self._work, name=f"{name}_worker_{k}",
                                           daemon=True) for k in range(workers)]
@@ -87,27 +90,24 @@ class ServiceQueue:
                 self._cond.wait(max(0.0, end - time.monotonic()))
             return self._busy == 0
 
-    def _take(self) -> tuple[Optional[Job], bool]:
-        """(job, expired) for a worker, waiting for one; (None, _) when closed."""
+    def _take(self) -> Optional[Job]:
+        """The next job for a worker, waiting for one; None when closed."""
         with self._cond:
             while not self._queue and not self._closed:
                 self._cond.wait()
             if self._closed:
-                return None, False
+                return None
+            self._busy += 1
             job = self._queue.popleft()
-            expired = time.monotonic() - job.arrival > self.max_wait
-            if not expired:
-                self._busy += 1
-            return job, expired
+            if self._queue and self._busy >= self._workers:
+                self._head.notify()     # all busy now: the reaper times the new head
+            return job
 
     def _work(self) -> None:
         while True:
-            job, expired = self._take()
+            job = self._take()
             if job is None:
                 return
-            if expired:
-                self._shed(job, "waited")
-                continue
             try:
                 self._serve(job)
             finally:
@@ -115,22 +115,29 @@ class ServiceQueue:
                     self._busy -= 1
                     if self._closed:
                         self._cond.notify_all()     # close() waits for the last one
+                    elif self._queue:
+                        self._head.notify()         # a worker was freed: recheck the head
 
     def _reap(self) -> None:
-        """Shed the jobs at the head of the queue once they have waited ``max_wait``
-        (the queue is in arrival order, so only the head can be the first to expire)."""
+        """Shed the jobs at the head of the queue once they have waited ``max_wait`` while
+        every worker is busy (the queue is in arrival order, so the head expires first)."""
         while True:
             expired = []
             with self._cond:
                 if self._closed:
                     return
                 now = time.monotonic()
-                while self._queue and now - self._queue[0].arrival > self.max_wait:
+                all_busy = self._busy >= self._workers
+                while all_busy and self._queue and \
+                        now - self._queue[0].arrival > self.max_wait:
                     expired.append(self._queue.popleft())
                 if not expired:
-                    wait = (self._queue[0].arrival + self.max_wait - now) if self._queue \
-                        else None
-                    self._head.wait(None if wait is None else wait + 1e-4)
+                    wait = None
+                    if self._queue and all_busy:
+                        wait = max(0.0, self._queue[0].arrival + self.max_wait - now) + 1e-4
+                    elif self._queue:
+                        wait = self.max_wait     # a free worker is about to take it
+                    self._head.wait(wait)
                     continue
             for job in expired:
                 self._shed(job, "waited")
