@@ -573,6 +573,7 @@ class Client:
 
     def close(self):
         self.executor.shutdown()
+        self.thread.join(5.0)
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.ctx)
 
@@ -819,6 +820,7 @@ def flood_phase(client, node, domain, args, rate, seconds, label):
     taken = stats1.get("service_calls", 0) - stats0.get("service_calls", 0)
     busy = stats1.get("service_busy", 0) - stats0.get("service_busy", 0)
     solved = stats1.get("service_succeeded", 0) - stats0.get("service_succeeded", 0)
+    node_late = stats1.get("service_late", 0) - stats0.get("service_late", 0)
     code_counts = Counter(int(c) for c in codes[ok])
     return {"rate_requested": rate, "seconds": seconds, "clients": args.flood_clients,
             "sent": int(sent.size), "send_seconds_max": float(max(send_seconds)),
@@ -829,7 +831,8 @@ def flood_phase(client, node, domain, args, rate, seconds, label):
             "latency_busy": percentiles(lat[ok & (codes == TIMED_OUT)] * 1e3),
             "latency_solved": percentiles(lat[ok & (codes != TIMED_OUT)] * 1e3),
             "node_taken": taken, "node_taken_per_s": taken / seconds,
-            "node_busy": busy, "node_solved": solved,
+            "node_busy": busy, "node_solved": solved, "node_late": node_late,
+            "node_in_node_max_ms_so_far": stats1.get("service_in_node_max_ms"),
             "node_throughput_per_s": (taken - busy) / seconds,
             "node_cpu_cores": node_cpu, "clients_cpu_cores": client_cpu,
             "load_average_1min": [load0, load1]}
@@ -937,18 +940,21 @@ def markdown(r):
              f"Codes: {a['codes']}; {a['seconds']:.1f} s.", "",
              "## Service floods", "",
              "| rate req/s x s | clients | sent | answered | unanswered (drop rate) "
-             "| later than timeout + 50 ms | busy | solved | taken by node /s "
-             "| throughput /s | latency median / p99 / max ms |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| later than timeout + 50 ms (client / in node) | busy | solved "
+             "| taken by node /s | throughput /s | latency median / p99 / max ms "
+             "| node / clients CPU cores |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"]
     for f in r["floods"]:
         lat = f["latency_all"]
         lines.append(
             f"| {f['rate_requested']:g} x {f['seconds']:g} | {f['clients']} | {f['sent']} "
             f"| {f['answered']} | {f['unanswered']} ({100 * f['drop_rate']:.2f} %) "
-            f"| {f['answered_late']} | {f['node_busy']} | {f['node_solved']} "
-            f"| {f['node_taken_per_s']:.0f} | {f['node_throughput_per_s']:.0f} "
+            f"| {f['answered_late']} / {f['node_late']} | {f['node_busy']} "
+            f"| {f['node_solved']} | {f['node_taken_per_s']:.0f} "
+            f"| {f['node_throughput_per_s']:.0f} "
             f"| {lat.get('median_ms', math.nan):.1f} / {lat.get('p99_ms', math.nan):.1f} / "
-            f"{lat.get('max_ms', math.nan):.1f} |")
+            f"{lat.get('max_ms', math.nan):.1f} "
+            f"| {f['node_cpu_cores']:.2f} / {f['clients_cpu_cores']:.2f} |")
     n = s["node"]
     lines += ["", "## target_pose burst", "",
               "| rate x s | sent | received | solved | superseded | stale | failed "

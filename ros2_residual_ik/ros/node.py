@@ -167,7 +167,8 @@ class ResidualIKNode(Node):
         self._solver: Solver | None = None
         self._state: JointStateCache | None = None
         self._stats = dict.fromkeys(("service_calls", "service_answered", "service_succeeded",
-                                     "service_busy", "guard_rejections",
+                                     "service_busy", "service_late",
+                                     "service_in_node_max_ms", "guard_rejections",
                                      "targets_received", "targets_solved",
                                      "targets_superseded", "targets_stale", "targets_failed",
                                      "targets_unreachable", "targets_branch_jump",
@@ -534,7 +535,7 @@ class ResidualIKNode(Node):
         costs the executor one wake-up, not one each."""
         request = self._deferred.pop(id(response), None)
         if request is None:          # not one of ours to defer
-            self._reply(response, header, taken=False)
+            self._reply(response, header)
             return
         self._file(request, response, header)
         for _ in range(TAKE_BURST):
@@ -552,28 +553,43 @@ class ResidualIKNode(Node):
     def _file(self, request, response, header) -> None:
         with self._in_service_lock:
             self._in_service += 1
-        refused = self._service_queue.submit(Job((request, response, header)))
+        job = Job((request, response, header))
+        refused = self._service_queue.submit(job)
         if refused is not None:
-            self._reply(self._busy(response, refused), header)
+            self._reply(self._busy(response, refused), header, job.arrival)
 
-    def _reply(self, response, header, taken: bool = True) -> None:
+    def _reply(self, response, header, taken_at: float | None = None,
+               budget: float = 0.0) -> None:
+        """Send one answer; for a request taken at ``taken_at`` (monotonic), count it in
+        the node's own latency figures (``service_late``: more than its ``budget`` + 50 ms
+        from being taken off the DDS queue to being answered)."""
         try:
             with self._send_lock:
                 self._send_response(response, header)
         except Exception as exc:  # the node is being destroyed: nobody to answer
             self.get_logger().warning(f"solve_ik answer not sent: {exc!r}")
         finally:
-            if taken:
+            if taken_at is not None:
+                elapsed = time.monotonic() - taken_at
                 with self._in_service_lock:
                     self._in_service -= 1
+                with self._stats_lock:
+                    self._stats["service_in_node_max_ms"] = max(
+                        self._stats["service_in_node_max_ms"], round(elapsed * 1e3, 3))
+                    if elapsed > budget + 0.05:
+                        self._stats["service_late"] += 1
 
     def _serve_job(self, job: Job) -> None:
         request, response, header = job.payload
-        self._reply(self._serve(request, response), header)
+        response = self._serve(request, response)
+        timeout = request.timeout if math.isfinite(request.timeout) else 0.0
+        budget = timeout if timeout > 0 else \
+            (self._solver.settings.timeout if self._solver is not None else 0.0)
+        self._reply(response, header, job.arrival, min(budget, 1e3))
 
     def _shed_job(self, job: Job, reason: str) -> None:
         request, response, header = job.payload
-        self._reply(self._busy(response, reason), header)
+        self._reply(self._busy(response, reason), header, job.arrival)
 
     def _busy(self, response, reason: str):
         """A TIMED_OUT answer: the request was not solved."""

@@ -127,7 +127,7 @@ NODE_PARAMETERS = [
                   count_up_to(100_000), read_only=True),
     ParameterSpec("service.workers", 1, "threads that solve SolveIK requests, each with "
                   "its own solver", count_up_to(64), read_only=True),
-    ParameterSpec("service.queue_size", 16, "requests that may wait for a worker; one "
+    ParameterSpec("service.queue_size", 8, "requests that may wait for a worker; one "
                   "more is answered TIMED_OUT (busy) at once", count_up_to(100_000)),
     ParameterSpec("service.max_queue_wait", 0.02, "a request that has waited this long "
                   "[s] for a worker is answered TIMED_OUT (busy)", positive),
