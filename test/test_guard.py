@@ -134,3 +134,24 @@ def test_tolerances_follow_the_solver_settings():
     assert position == pytest.approx(math.sqrt(3) * 1e-3) and rotation is None
     weighted = Solver(ROBOT, tolerances=(1e-3,) * 6, weights=(1, 1, 0, 1, 1, 1)).settings
     assert tolerances(weighted)[0] == math.inf
+
+
+def test_the_guard_refuses_knots_above_the_rate_limits(solver):
+    q = ROBOT.mid.copy()
+    T = ROBOT.fk(q)
+    path = np.linspace(q - 0.1, q, 20)
+    v = np.zeros_like(path)
+    a = np.zeros_like(path)
+    check_answer(ROBOT, solver.settings, pose_of(T), np.eye(4), q, path, None, v, a)
+    v[4, 2] = ROBOT.max_velocity[2] * (1 + 1e-7)       # within Ruckig's precision
+    check_answer(ROBOT, solver.settings, pose_of(T), np.eye(4), q, path, None, v, a)
+    v[4, 2] = ROBOT.max_velocity[2] * 1.01
+    with pytest.raises(AnswerRejected, match="velocity"):
+        check_answer(ROBOT, solver.settings, pose_of(T), np.eye(4), q, path, None, v, a)
+    v[4, 2] = 0.0
+    a[9, 6] = -ROBOT.max_acceleration[6] * 1.01
+    with pytest.raises(AnswerRejected, match="acceleration"):
+        check_answer(ROBOT, solver.settings, pose_of(T), np.eye(4), q, path, None, v, a)
+    a[9, 6] = math.inf
+    with pytest.raises(AnswerRejected, match="not finite"):
+        check_answer(ROBOT, solver.settings, pose_of(T), np.eye(4), q, path, None, v, a)

@@ -32,6 +32,9 @@ LIMIT_SLACK = 1e-9
 # The last trajectory point may differ from the answer's joints by this much [rad or m]:
 # a jerk-limited motion from a moving state ends on its goal to about 1e-8 (seen: 5e-9).
 END_SLACK = 1e-6
+# Knot velocities and accelerations may exceed the robot's limits by this fraction: Ruckig
+# meets its limits to its own numeric precision (seen: 3e-8).
+RATE_SLACK = 1e-6
 
 
 class AnswerRejected(IKError):
@@ -88,12 +91,14 @@ def tolerances(settings: Settings) -> tuple[float, Optional[float]]:
 def check_answer(robot: Robot, settings: Settings, pose, frame_pose: np.ndarray,
                  goal: Sequence[float],
                  trajectory_positions: Optional[np.ndarray] = None,
-                 bound: Optional[float] = None) -> None:
+                 bound: Optional[float] = None, trajectory_velocities=None,
+                 trajectory_accelerations=None) -> None:
     """Raise AnswerRejected unless FK of ``goal`` reaches the request's own ``pose`` (a
     geometry_msgs/Pose in the frame whose base-frame pose is ``frame_pose``) within the
     solver's tolerance (or within ``bound`` [m and rad] for a goal known to be
     approximate), ``goal`` lies within the limits, and, when given, every trajectory point
-    is finite and within the limits and the last one is ``goal`` (wrapped)."""
+    is finite and within the limits and the last one is ``goal`` (wrapped); given, the
+    points' velocities and accelerations must keep the robot's limits."""
     T = request_target(pose, frame_pose)
     position_tol, rotation_tol = tolerances(settings)
     if bound is not None:
@@ -132,3 +137,15 @@ def check_answer(robot: Robot, settings: Settings, pose, frame_pose: np.ndarray,
     if off > END_SLACK:
         raise AnswerRejected(f"the trajectory does not end on the answer's joints "
                              f"({off:.3g} off)")
+    for name, values, limit in (("velocity", trajectory_velocities, robot.max_velocity),
+                                ("acceleration", trajectory_accelerations,
+                                 robot.max_acceleration)):
+        if values is None:
+            continue
+        values = np.asarray(values, dtype=float)
+        if values.shape != points.shape or not np.all(np.isfinite(values)):
+            raise AnswerRejected(f"the trajectory's {name}s are missing or not finite")
+        ratio = float(np.max(np.abs(values) / limit))
+        if ratio > 1.0 + RATE_SLACK:
+            raise AnswerRejected(f"a trajectory point's {name} is {ratio:.9g} times the "
+                                 "limit")

@@ -440,7 +440,7 @@ class ResidualIKNode(Node):
         raise AnswerRejected(f"frame {shorten(frame)} is unknown to the guard")
 
     def _verify(self, settings, robot: Robot, msg: PoseStamped, goal,
-                trajectory_positions=None, bound: float | None = None) -> None:
+                trajectory=None, bound: float | None = None) -> None:
         """The last check before a SUCCESS (answered or published), on both paths: the
         robot model is still the one solved for, and ``guard.check_answer`` holds for the
         request's own PoseStamped (within ``bound`` instead of the solver's tolerance for
@@ -453,7 +453,9 @@ class ResidualIKNode(Node):
         try:
             check_answer(robot, settings, msg.pose,
                          self._guard_frame(robot, msg.header.frame_id), goal,
-                         trajectory_positions, bound)
+                         None if trajectory is None else trajectory.positions, bound,
+                         None if trajectory is None else trajectory.velocities,
+                         None if trajectory is None else trajectory.accelerations)
         except AnswerRejected as exc:
             self._count("guard_rejections")
             self.get_logger().error(f"internal error caught by the last guard, answer "
@@ -498,7 +500,7 @@ class ResidualIKNode(Node):
         plan = plan_motion(solver, reference, target, self._planning, goal=goal, **options)
         traj = self._timeline.prefix(now, takeover, reference).then(plan.trajectory)
         self._verify(solver.with_options(**options).settings, solver.robot, request_pose,
-                     plan.goal, traj.positions, bound)
+                     plan.goal, traj, bound)
         msg = joint_trajectory(solver.robot.joint_names, traj, now)
         self._trajectory_pub.publish(msg)
         self._timeline.sent(now, traj)
