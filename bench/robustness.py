@@ -149,6 +149,7 @@ def allowed_codes(ctx, request) -> set:
     none may be solved or not (and may be refused by a Cartesian plan). TIMED_OUT (busy) is
     allowed for any request sent over DDS and is added by the caller."""
     codes = set()
+    state_may_be_refused = False
     t = request.timeout
     if not math.isfinite(t) or t < 0 or t > MAX_REQUEST_TIMEOUT:
         codes.add(INVALID_GOAL_CONSTRAINTS)
@@ -170,13 +171,17 @@ def allowed_codes(ctx, request) -> set:
     elif not seed.name and not seed.position:
         if not ctx.state_fresh:
             codes.add(INVALID_ROBOT_STATE)
+        elif ctx.state_may_be_bad:       # the joint state is an input too
+            state_may_be_refused = True
     elif _seed_defective(ctx, seed):
         codes.add(INVALID_ROBOT_STATE)
-    if codes:
-        return codes
-    codes = {SUCCESS, NO_IK_SOLUTION}
-    if ctx.state_may_be_bad and not seed.name and not seed.position:
+    if state_may_be_refused:
         codes.add(INVALID_ROBOT_STATE)
+        if len(codes) > 1:
+            return codes
+    elif codes:
+        return codes
+    codes |= {SUCCESS, NO_IK_SOLUTION}
     if request.publish_trajectory and ctx.cartesian:
         codes.add(PLANNING_FAILED)
     return codes

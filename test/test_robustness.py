@@ -204,9 +204,10 @@ def test_input_bounds_give_their_codes_and_short_messages(ik):
         res = ik.call(request_for(T, frame=frame, seed=Q_HOME, **fields))
         assert res.error_code == code and text in res.message, res.message[:300]
         assert len(res.message) < 500
-    # 256 characters is still a (unknown) frame name, not a bound violation
+    # 256 characters is still an (unknown) frame name, not a bound violation
     res = ik.call(request_for(T, frame="f" * 256, seed=Q_HOME))
-    assert res.error_code == C.FRAME_TRANSFORM_FAILURE and "not the base frame" in res.message
+    assert res.error_code == C.FRAME_TRANSFORM_FAILURE
+    assert "max_frame_id_length" not in res.message and len(res.message) < 1500
     for field, value in (("name", ["j"] * 257), ("position", [0.0] * 257),
                          ("velocity", [0.0] * 10_000), ("effort", [0.0] * 300)):
         req = request_for(T, seed=Q_HOME)

@@ -116,3 +116,21 @@ def test_two_workers_serve_side_by_side():
 def test_bad_settings_are_refused(workers, capacity, max_wait):
     with pytest.raises(ValueError):
         ServiceQueue(workers, capacity, max_wait, serve=print, shed=print)
+
+
+def test_shed_waiting_answers_the_waiting_and_wait_idle_waits_for_the_running():
+    hold = threading.Event()
+    rec = Recorder(hold)
+    q = ServiceQueue(1, capacity=10, max_wait=30.0, serve=rec.serve, shed=rec.drop)
+    q.submit(Job("running"))
+    assert rec.started.acquire(timeout=5.0)
+    q.submit(Job("waiting"))
+    q.shed_waiting("inactive")
+    assert rec.shed == [("waiting", "inactive")]
+    assert not q.wait_idle(0.05)
+    hold.set()
+    assert q.wait_idle(5.0)
+    assert rec.served == ["running"]
+    assert q.submit(Job("later")) is None          # still open
+    assert rec.wait_total(3)
+    q.close(1.0)

@@ -11,12 +11,17 @@ Interfaces (names relative to the node's namespace):
                                without urdf_path / robot_description parameter)
   publishes  joint_trajectory  trajectory_msgs/JointTrajectory (for joint_trajectory_controller)
   publishes  ~/stats           std_msgs/String, JSON counters once a second
+  publishes  /diagnostics      diagnostic_msgs/DiagnosticArray, the node's health
+  publishes  ~/markers         visualization_msgs/MarkerArray (markers.enabled)
+  subscribes /tf, /tf_static   tf2_msgs/TFMessage (tf.enabled; tf2_ros when installed)
 
 Every SUCCESS, answered or published, first passes ``guard.check_answer``: FK of the joints
 against the request's own pose, built independently of the solver's input path.
 
 The node is glue: parameters come from ``parameters``, message conversions from
-``conversions``, IK from ``Solver`` and motion from ``plan_motion``.
+``conversions``, IK from ``Solver``, motion from ``plan_motion``, target frames from
+``tf`` (the core's FrameBuffer), health from ``diagnostics`` and RViz markers from
+``markers``.
 """
 from __future__ import annotations
 
@@ -27,14 +32,17 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
@@ -42,32 +50,39 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from ros2_residual_ik_interfaces.srv import SolveIK
 
 from ..config import config_dirs, robot_from_parameters
 from ..errors import (ConfigError, IKError, InvalidOptionError, InvalidSeedError,
                       InvalidTargetError)
+from ..frames import FrameTransformError
+from ..oracle import pose_errors
 from ..planning import CommandTimeline, PlanningError, plan_motion
 from ..robot import Robot
 from ..solver import MODES, Solver, check_seed
 from ..trajectory import MotionState
-from . import parameters
+from . import diagnostics, parameters
 from .conversions import (fixed_frames_from_parameters, joint_state_size_error,
                           joint_trajectory, matrix_from_pose, seed_from_joint_state, shorten,
                           stamp_seconds)
 from .guard import AnswerRejected, check_answer, guard_frames
+from .markers import answer_markers
 from .service_queue import Job, ServiceQueue
+from .tf import create_transforms
 
 NODE_NAME = "residual_ik"
-# Requests the executor takes off the DDS queue in one go (the others wait for the next).
-TAKE_BURST = 64
 Codes = SolveIK.Response
 # The codes a SolveIK answer may carry (README: Error codes). TIMED_OUT means "busy": the
 # request was not solved because the node was at capacity, or is shutting down.
 DOCUMENTED_CODES = (Codes.SUCCESS, Codes.NO_IK_SOLUTION, Codes.INVALID_GOAL_CONSTRAINTS,
                     Codes.FRAME_TRANSFORM_FAILURE, Codes.INVALID_ROBOT_STATE,
                     Codes.PLANNING_FAILED, Codes.TIMED_OUT, Codes.FAILURE)
+# Requests the executor takes off the DDS queue in one go (the others wait for the next).
+TAKE_BURST = 64
+CODE_NAMES = {getattr(Codes, n): n for n in dir(Codes)
+              if n.isupper() and isinstance(getattr(Codes, n), int)}
 
 # One mapping from the core's named errors to SolveIK error codes.
 ERROR_CODES = {InvalidTargetError: Codes.INVALID_GOAL_CONSTRAINTS,
@@ -152,12 +167,15 @@ class JointStateCache:
 class ResidualIKNode(Node):
     """Solves SolveIK requests and teleop targets with the residual-based IK core."""
 
+    MANAGED = False     # ManagedResidualIKNode: configured and activated by a manager
+
     def __init__(self, config_dirs=(), **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
         self._config_dirs = [Path(d) for d in config_dirs] + [
             Path(d) for d in _params_file_dirs(node_kwargs.get("cli_args") or [])]
         values = self._declare_parameters()
-        for spec in parameters.NODE_PARAMETERS + parameters.TRAJECTORY_PARAMETERS:
+        for spec in (parameters.NODE_PARAMETERS + parameters.INTERFACE_PARAMETERS
+                     + parameters.TRAJECTORY_PARAMETERS):
             error = spec.check(values[spec.name])
             if error:
                 raise ConfigError(error, spec.name)
@@ -177,7 +195,52 @@ class ResidualIKNode(Node):
         self._stats_lock = threading.Lock()
         self._timeline = CommandTimeline()   # what the controller was last sent
         self.last_target_lag = None     # receive -> publish of the last teleop target [s]
+        self._fixed_frames: dict = {}
+        self._guard_frames: dict = {}   # the guard's own copy, built by the oracle
+        self._configured = False
+        self._transforms = None         # tf lookups (tf.enabled), made by _configure
+        self._inputs: list = []         # what _configure creates, _cleanup destroys
+        self._outputs: list = []        # what _activate creates, _deactivate destroys
+        self._state_group = MutuallyExclusiveCallbackGroup()
+        # The service callback only files a request; the workers solve and answer it.
+        self._service_group = MutuallyExclusiveCallbackGroup()
+        self._service = None
+        self._service_queue = ServiceQueue(
+            values["service.workers"], values["service.queue_size"],
+            values["service.max_queue_wait"], self._serve_job, self._shed_job,
+            name="residual_ik_service")
+        self._worker_solvers = threading.local()   # each service worker's own Solver
+        self._deferred = {}             # id(response) -> request, until its header is known
+        self._in_service = 0            # solve_ik requests taken and not yet answered
+        self._in_service_lock = threading.Lock()
+        self._send_lock = threading.Lock()
+        self._last_state_msg = None     # clock time [s] of the last joint_states message
+        self._state_was_stale = False
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # Health on /diagnostics, as diagnostic_updater publishes it; the answers of each
+        # period are kept for it (error code, solve time).
+        self._answers = deque(maxlen=100_000)
+        self._answers_lock = threading.Lock()
+        self._diagnostics = diagnostics.Reporter(self.get_fully_qualified_name())
+        self._diagnostics_time = time.monotonic()
+        self._outcome = None            # (target PoseStamped, q or None, code), not drawn
+        # Teleop targets are solved on a worker thread of their own: the subscription only
+        # files the latest target and wakes it, so a slow solve never holds up callbacks.
+        self._pending = None            # (PoseStamped, receive time) of the latest target
+        self._wake = threading.Condition()
+        self._stopping = False
+        self._worker = threading.Thread(target=self._teleop_work, name="residual_ik_teleop",
+                                        daemon=True)     # started by the first _activate
+        if not self.MANAGED:            # a managed node waits for configure and activate
+            self._configure()
+            self._activate()
 
+    # -- phases (a managed node's lifecycle transitions; a plain node runs both at once) ---
+    def _configure(self) -> None:
+        """Load the robot and the solver (warmed up), open the inputs (joint_states,
+        robot_description for a URDF robot without one, tf) and the publishers. Raises
+        ConfigError."""
+        values = self._values
         if values.get("kinematics") is None and values.get("robot_description"):
             values["kinematics"] = "urdf"
         is_urdf = values.get("kinematics") == "urdf"
@@ -186,59 +249,96 @@ class ResidualIKNode(Node):
             self._set_solver(self._build_solver(values))
         self._fixed_frames = fixed_frames_from_parameters(
             values.get("fixed_frames.names", []), values.get("fixed_frames.poses", []))
-        # The guard's own copy of the frames, built from the raw numbers by the oracle.
         self._guard_frames = guard_frames(values.get("fixed_frames.names", []),
                                           values.get("fixed_frames.poses", []))
-        self._worker_solvers = threading.local()   # each service worker's own Solver
-        self._deferred = {}             # id(response) -> request, until its header is known
-        self._in_service = 0            # solve_ik requests taken and not yet answered
-        self._in_service_lock = threading.Lock()
-        self._send_lock = threading.Lock()
-        self._last_state_msg = None     # clock time of the last joint_states message
-        self._state_was_stale = False
-
-        state_group = MutuallyExclusiveCallbackGroup()
-        # The service callback only files a request (the workers solve and answer it).
-        service_group = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(JointState, "joint_states", self._on_joint_state,
-                                 qos_profile_sensor_data, callback_group=state_group)
-        self.create_subscription(PoseStamped, "target_pose", self._on_target,
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT),
-                                 callback_group=MutuallyExclusiveCallbackGroup())
-        self._trajectory_pub = self.create_publisher(JointTrajectory, "joint_trajectory", 10)
-        self._stats_pub = self.create_publisher(String, "~/stats", 10)
-        self.create_timer(1.0, self._publish_stats, callback_group=state_group)
-        self._service_queue = ServiceQueue(
-            values["service.workers"], values["service.queue_size"],
-            values["service.max_queue_wait"], self._serve_job, self._shed_job,
-            name="residual_ik_service")
-        self._service = self.create_service(
-            SolveIK, "solve_ik", self._on_solve, callback_group=service_group,
-            qos_profile=QoSProfile(depth=values["service.qos_depth"],
-                                   history=HistoryPolicy.KEEP_LAST,
-                                   reliability=ReliabilityPolicy.RELIABLE))
-        # Every rclpy executor answers a request by calling the service's send_response
-        # with the request's header once the callback has returned. Intercepting that call
-        # gives the header, so that a worker can answer the request itself when its solve
-        # is done; the executor never waits on a solve, nor polls a pending coroutine.
-        self._send_response = self._service.send_response
-        self._service.send_response = self._on_send_response
+        group = self._state_group
+        self._inputs.append(self.create_subscription(
+            JointState, "joint_states", self._on_joint_state, qos_profile_sensor_data,
+            callback_group=group))
         if is_urdf:
             latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                  reliability=ReliabilityPolicy.RELIABLE)
-            self.create_subscription(String, "robot_description", self._on_robot_description,
-                                     latched, callback_group=state_group)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        # Teleop targets are solved on a worker thread of their own: the subscription only
-        # files the latest target and wakes it, so a slow solve never holds up callbacks.
-        self._pending = None            # (PoseStamped, receive time) of the latest target
-        self._wake = threading.Condition()
-        self._stopping = False
-        self._worker = threading.Thread(target=self._teleop_work, name="residual_ik_teleop",
-                                        daemon=True)
-        self._worker.start()
+            self._inputs.append(self.create_subscription(
+                String, "robot_description", self._on_robot_description, latched,
+                callback_group=group))
+        # Publishers live from configure to cleanup; while inactive nothing publishes.
+        self._trajectory_pub = self.create_publisher(JointTrajectory, "joint_trajectory", 10)
+        self._stats_pub = self.create_publisher(String, "~/stats", 10)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._markers_pub = self.create_publisher(MarkerArray, "~/markers", 10)
+        self._inputs += [self._trajectory_pub, self._stats_pub, self._diagnostics_pub,
+                         self._markers_pub]
+        # Target frames: tf2_ros, or /tf + /tf_static into the core's FrameBuffer.
+        if values["tf.enabled"]:
+            self._transforms = create_transforms(self, values["tf.cache_time"], group)
+        self._configured = True
         if self._solver is None:
             self.get_logger().info("waiting for the URDF on robot_description")
+
+    def _activate(self) -> None:
+        """Open the service and the teleop input, and start the periodic outputs."""
+        if self._worker.ident is None:
+            self._worker.start()
+        group = self._state_group
+        self._outputs += [
+            self.create_timer(1.0, self._publish_stats, callback_group=group),
+            self.create_timer(self._values["diagnostics.period"], self._publish_diagnostics,
+                              callback_group=group),
+            # RViz markers of the latest answer, drawn at most 20 times a second
+            self.create_timer(0.05, self._publish_markers, callback_group=group),
+            self.create_subscription(
+                PoseStamped, "target_pose", self._on_target,
+                QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT),
+                callback_group=MutuallyExclusiveCallbackGroup()),
+            self._create_service()]
+
+    def _create_service(self):
+        """solve_ik, with the queue depth of service.qos_depth. Every rclpy executor
+        answers a request by calling the service's send_response with the request's header
+        once the callback has returned; taking that call over gives the header, so that a
+        worker answers the request itself when its solve is done, and the executor never
+        waits on a solve."""
+        self._service = self.create_service(
+            SolveIK, "solve_ik", self._on_solve, callback_group=self._service_group,
+            qos_profile=QoSProfile(depth=self._values["service.qos_depth"],
+                                   history=HistoryPolicy.KEEP_LAST,
+                                   reliability=ReliabilityPolicy.RELIABLE))
+        self._send_response = self._service.send_response
+        self._service.send_response = self._on_send_response
+        return self._service
+
+    def _deactivate(self) -> None:
+        """Close what _activate opened and drop a pending teleop target; the robot, the
+        solver and the joint state stay."""
+        # the requests taken are answered before the service goes
+        self._service_queue.shed_waiting("inactive")
+        self._service_queue.wait_idle(self._values["max_request_timeout"] + 0.5)
+        with self._solve_lock:          # a solve in flight publishes first
+            for entity in self._outputs:
+                self._destroy(entity)
+            self._service = None
+            self._outputs.clear()
+            with self._wake:
+                self._pending = None
+            self._timeline.clear()
+
+    def _cleanup(self) -> None:
+        """Back to unconfigured: close the inputs and drop the robot and the state."""
+        self._deactivate()
+        with self._solve_lock:
+            for entity in self._inputs:
+                self._destroy(entity)
+            self._inputs.clear()
+            if self._transforms is not None:
+                self._transforms.close()
+                self._transforms = None
+            self._solver, self._state = None, None
+            self._configured = False
+
+    def _destroy(self, entity) -> None:
+        kind = type(entity).__name__
+        {"Publisher": self.destroy_publisher, "Subscription": self.destroy_subscription,
+         "Service": self.destroy_service, "Timer": self.destroy_timer}[kind](entity)
 
     @property
     def _robot(self) -> Robot | None:
@@ -309,6 +409,16 @@ class ResidualIKNode(Node):
             if error:
                 return SetParametersResult(successful=False, reason=error)
             values[p.name] = value
+        self._service_queue.capacity = values["service.queue_size"]
+        self._service_queue.max_wait = values["service.max_queue_wait"]
+        if any(p.name == "use_sim_time" for p in changes) and self._state is not None:
+            # joint times were taken on the other clock: none is fresh until heard again
+            self._state.reset()
+            self._last_state_msg = None
+        if not self._configured:        # a managed node checks them when configured
+            self._values = values
+            self._planning = parameters.planning_settings(values)
+            return SetParametersResult(successful=True)
         # A new Solver is the validation of the solver settings (and of a new URDF).
         try:
             if values.get("robot_description") != self._values.get("robot_description"):
@@ -327,12 +437,6 @@ class ResidualIKNode(Node):
                 self._set_solver(solver)
             else:
                 self._solver = solver
-            self._service_queue.capacity = values["service.queue_size"]
-            self._service_queue.max_wait = values["service.max_queue_wait"]
-            if any(p.name == "use_sim_time" for p in changes) and self._state is not None:
-                # joint times were taken on the other clock: none is fresh until heard again
-                self._state.reset()
-                self._last_state_msg = None
         return SetParametersResult(successful=True)
 
     # -- inputs ---------------------------------------------------------------------------
@@ -404,22 +508,44 @@ class ResidualIKNode(Node):
                 q = start_state(solver.robot, q, solver.settings.seed_limit_tolerance)
             except InvalidSeedError as exc:
                 raise RequestError(Codes.INVALID_ROBOT_STATE,
-                                   f"joint state on joint_states: {exc}") from None
+                                   "joint_states: " + str(exc).replace("seed ", "joint state ",
+                                                                       1)) from None
         return MotionState(q, dq, np.zeros_like(q))
 
     def _target(self, robot: Robot, msg: PoseStamped) -> tuple[np.ndarray, str]:
         """The target as a 4x4 in the base frame, and a note about its normalisation."""
+        T, note, _ = self._target_in_base(robot, msg)
+        return T, note
+
+    def _target_in_base(self, robot: Robot,
+                        msg: PoseStamped) -> tuple[np.ndarray, str, np.ndarray]:
+        """(the target as a 4x4 in the base frame, a note about its normalisation, the
+        pose of its frame in the base frame)."""
         self._check_frame_id(msg.header.frame_id)
         T, note = matrix_from_pose(msg.pose)
+        base_from_frame = self._frame_pose(robot, msg)
+        return base_from_frame @ T, note, base_from_frame
+
+    def _frame_pose(self, robot: Robot, msg: PoseStamped) -> np.ndarray:
+        """The pose in the base frame of the frame ``msg`` is given in."""
         frame = msg.header.frame_id.lstrip("/")
         if frame in ("", robot.base_frame):
-            return T, note
+            return np.eye(4)
         if frame in self._fixed_frames:
-            return self._fixed_frames[frame] @ T, note
-        known = [robot.base_frame] + sorted(self._fixed_frames)
-        raise RequestError(Codes.FRAME_TRANSFORM_FAILURE,
-                           f"target frame {shorten(frame)} is not the base frame; known "
-                           f"frames: {known} (no tf2 lookups)")
+            return self._fixed_frames[frame]
+        if self._transforms is None:
+            known = [robot.base_frame] + sorted(self._fixed_frames)
+            raise RequestError(Codes.FRAME_TRANSFORM_FAILURE,
+                               f"target frame {shorten(frame)} is not the base frame or a "
+                               f"fixed frame ({known}), and tf lookups are off (tf.enabled)")
+        # The header stamp selects the time of the transform; 0 means the latest.
+        try:
+            return self._transforms.lookup(
+                robot.base_frame, frame, stamp_seconds(msg.header.stamp),
+                self._values["tf.transform_tolerance"])
+        except FrameTransformError as exc:
+            raise RequestError(Codes.FRAME_TRANSFORM_FAILURE, f"target frame "
+                               f"{shorten(frame)}: {exc}") from None
 
     def _check_frame_id(self, frame_id: str) -> None:
         limit = self._values["limits.max_frame_id_length"]
@@ -429,18 +555,23 @@ class ResidualIKNode(Node):
                                f"{limit} (limits.max_frame_id_length)")
 
     # -- the last guard -------------------------------------------------------------------
-    def _guard_frame(self, robot: Robot, frame_id: str) -> np.ndarray:
-        """The pose in the base frame of the frame a request was given in, from the
-        guard's own table. A frame the guard does not know cannot pass it."""
-        frame = frame_id.lstrip("/")
+    def _guard_frame(self, robot: Robot, msg: PoseStamped,
+                     looked_up: np.ndarray | None) -> np.ndarray:
+        """The pose in the base frame of the request's frame, for the guard: its own
+        table for the base and the fixed frames; for a tf frame, the transform the request
+        was solved with (tf is the source for those)."""
+        frame = msg.header.frame_id.lstrip("/")
         if frame in ("", robot.base_frame):
             return np.eye(4)
         if frame in self._guard_frames:
             return self._guard_frames[frame]
+        if looked_up is not None and frame not in self._fixed_frames:
+            return looked_up
         raise AnswerRejected(f"frame {shorten(frame)} is unknown to the guard")
 
     def _verify(self, settings, robot: Robot, msg: PoseStamped, goal,
-                trajectory=None, bound: float | None = None) -> None:
+                frame_pose: np.ndarray | None, trajectory=None,
+                bound: float | None = None) -> None:
         """The last check before a SUCCESS (answered or published), on both paths: the
         robot model is still the one solved for, and ``guard.check_answer`` holds for the
         request's own PoseStamped (within ``bound`` instead of the solver's tolerance for
@@ -451,9 +582,8 @@ class ResidualIKNode(Node):
                                "solved (robot_description re-published); nothing was "
                                "published; send the request again")
         try:
-            check_answer(robot, settings, msg.pose,
-                         self._guard_frame(robot, msg.header.frame_id), goal,
-                         None if trajectory is None else trajectory.positions, bound,
+            check_answer(robot, settings, msg.pose, self._guard_frame(robot, msg, frame_pose),
+                         goal, None if trajectory is None else trajectory.positions, bound,
                          None if trajectory is None else trajectory.velocities,
                          None if trajectory is None else trajectory.accelerations)
         except AnswerRejected as exc:
@@ -492,7 +622,7 @@ class ResidualIKNode(Node):
 
     def _move(self, solver: Solver, target: np.ndarray, goal: np.ndarray, now: int,
               takeover: int, reference: MotionState, request_pose: PoseStamped,
-              bound: float | None = None, **options) -> tuple:
+              frame_pose: np.ndarray, bound: float | None = None, **options) -> tuple:
         """Plan from ``reference`` to ``goal`` and send it: the running trajectory until
         ``takeover``, then the new motion, stamped ``now``, once the last guard has passed
         it against ``request_pose`` (within ``bound`` for an approximate teleop goal, else
@@ -500,7 +630,7 @@ class ResidualIKNode(Node):
         plan = plan_motion(solver, reference, target, self._planning, goal=goal, **options)
         traj = self._timeline.prefix(now, takeover, reference).then(plan.trajectory)
         self._verify(solver.with_options(**options).settings, solver.robot, request_pose,
-                     plan.goal, traj, bound)
+                     plan.goal, frame_pose, traj, bound)
         msg = joint_trajectory(solver.robot.joint_names, traj, now)
         self._trajectory_pub.publish(msg)
         self._timeline.sent(now, traj)
@@ -588,6 +718,7 @@ class ResidualIKNode(Node):
         budget = timeout if timeout > 0 else \
             (self._solver.settings.timeout if self._solver is not None else 0.0)
         self._reply(response, header, job.arrival, min(budget, 1e3))
+        self._answered(request.target, response)   # bookkeeping after the answer is out
 
     def _shed_job(self, job: Job, reason: str) -> None:
         request, response, header = job.payload
@@ -600,7 +731,8 @@ class ResidualIKNode(Node):
                              "(service.queue_size)",
                "waited": f"no free worker within {queue.max_wait * 1e3:g} ms "
                          "(service.max_queue_wait)",
-               "shutdown": "the node is shutting down"}[reason]
+               "shutdown": "the node is shutting down",
+               "inactive": "the node is being deactivated"}[reason]
         response.success = False
         response.error_code = Codes.TIMED_OUT
         response.message = f"busy, not solved: {why}; send it again later"
@@ -663,7 +795,7 @@ class ResidualIKNode(Node):
                                f"{', '.join(MODES)}")
         options = {"mode": request.mode or None, "timeout": timeout or None,
                    "position_only": True if request.position_only else None}
-        T, note = self._target(robot, request.target)
+        T, note, frame_pose = self._target_in_base(robot, request.target)
         too_long = joint_state_size_error(request.seed, values["limits.max_joint_state_length"])
         if too_long:
             raise RequestError(Codes.INVALID_ROBOT_STATE, f"seed too long: {too_long}")
@@ -692,11 +824,12 @@ class ResidualIKNode(Node):
                 takeover = self._takeover(now)
                 plan, response.trajectory = self._move(
                     solver, T, result.q, now, takeover,
-                    self._reference_state(now, takeover, seed), request.target, **options)
+                    self._reference_state(now, takeover, seed), request.target, frame_pose,
+                    **options)
             response.solution.position = plan.goal.tolist()
             message += f"; motion of {plan.trajectory.duration:.3f} s published"
         else:
-            self._verify(solver.settings, robot, request.target, result.q)
+            self._verify(solver.settings, robot, request.target, result.q, frame_pose)
         response.success = True
         response.error_code = Codes.SUCCESS
         response.message = message
@@ -739,10 +872,12 @@ class ResidualIKNode(Node):
                 continue
             try:
                 try:
-                    self._follow(msg, received)
+                    q, code = self._follow(msg, received)
                 except IKError as exc:
                     raise request_error(exc) from None
+                self._outcome = (msg, q, code)
             except RequestError as exc:
+                self._outcome = (msg, None, exc.code)
                 self._count("targets_failed")
                 self.get_logger().warning(f"target_pose not followed: {exc}",
                                           throttle_duration_sec=1.0)
@@ -751,15 +886,16 @@ class ResidualIKNode(Node):
                 self.get_logger().error(f"target_pose failed unexpectedly: {exc!r}",
                                         throttle_duration_sec=1.0)
 
-    def _follow(self, msg: PoseStamped, received: float) -> None:
+    def _follow(self, msg: PoseStamped, received: float) -> tuple:
         """Move to a teleop target from the commanded state, blending into the running
         motion. A target without a solution keeps the last reachable goal; a solution on
-        another branch (a jump above trajectory.max_joint_jump) is refused."""
+        another branch (a jump above trajectory.max_joint_jump) is refused.
+        (joints reached or tried, SolveIK code of the outcome)"""
         solver = self._solver
         if solver is None:
             raise RequestError(Codes.FAILURE, "no robot model yet")
         robot = solver.robot
-        T, _ = self._target(robot, msg)
+        T, _, frame_pose = self._target_in_base(robot, msg)
         with self._solve_lock:
             now = self._now()
             self._measured_state()   # stale joint_states stop teleop, even mid-motion
@@ -771,7 +907,7 @@ class ResidualIKNode(Node):
                 self.get_logger().warning(
                     f"target_pose unreachable ({result.message}); keeping the last "
                     f"reachable goal", throttle_duration_sec=1.0)
-                return
+                return result.q.tolist(), Codes.NO_IK_SOLUTION
             jump = np.abs(robot.joint_distance(reference.position, result.q))
             j = int(np.argmax(jump))
             if jump[j] > self._planning.max_joint_jump:
@@ -781,11 +917,13 @@ class ResidualIKNode(Node):
                     f"{jump[j]:.3g} (trajectory.max_joint_jump "
                     f"{self._planning.max_joint_jump:g}); another branch",
                     throttle_duration_sec=1.0)
-                return
+                return result.q.tolist(), Codes.PLANNING_FAILED
             bound = None if result.success else self._values["teleop.approximate_max_error"]
-            self._move(solver, T, result.q, now, takeover, reference, msg, bound)
+            plan, _ = self._move(solver, T, result.q, now, takeover, reference, msg,
+                                 frame_pose, bound)
         self.last_target_lag = time.monotonic() - received
         self._count("targets_solved")
+        return plan.goal.tolist(), Codes.SUCCESS
 
     def _approximate(self, result) -> bool:
         bound = self._values["teleop.approximate_max_error"]
@@ -794,6 +932,64 @@ class ResidualIKNode(Node):
         if ok:
             self._count("targets_approximate")
         return ok
+
+    # -- diagnostics and markers ----------------------------------------------------------
+    def _answered(self, target: PoseStamped, response) -> None:
+        with self._answers_lock:
+            self._answers.append((int(response.error_code), float(response.solve_time)))
+        q = list(response.solution.position) or None
+        self._outcome = (target, q, int(response.error_code))
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        with self._answers_lock:
+            answers = list(self._answers)
+            self._answers.clear()
+        window = diagnostics.Window(now - self._diagnostics_time, answers)
+        self._diagnostics_time = now
+        robot = self._robot
+        state = self._state
+        if state is not None:
+            _, age, missing = state.snapshot(now)
+        else:
+            age, missing = math.inf, []
+        v = self._values
+        thresholds = diagnostics.Thresholds(
+            failure_ratio_warn=v["diagnostics.failure_ratio_warn"],
+            teleop_lag_warn=v["diagnostics.teleop_lag_warn"],
+            teleop_lag_error=v["diagnostics.teleop_lag_error"],
+            joint_state_timeout=v["joint_state_timeout"])
+        tf = self._transforms
+        frames = {"tf": tf.backend if tf is not None else "off (tf.enabled false)",
+                  "fixed frames": ", ".join(sorted(self._fixed_frames)),
+                  "tf frames": len(tf.frames()) if tf is not None else 0,
+                  "transform_tolerance [s]": v["tf.transform_tolerance"]}
+        msg = self._diagnostics.report(
+            stamp=self.get_clock().now().to_msg(),
+            hardware_id=v["diagnostics.hardware_id"] or (robot.name if robot else ""),
+            robot=robot, window=window, stats=self.stats(), joint_state=(age, missing),
+            lag=self.last_target_lag, thresholds=thresholds, frames=frames)
+        self._diagnostics_pub.publish(msg)
+
+    def _publish_markers(self) -> None:
+        outcome, self._outcome = self._outcome, None
+        robot = self._robot
+        if outcome is None or robot is None or not self._values["markers.enabled"]:
+            return
+        target_msg, q, code = outcome
+        try:
+            target, _ = self._target(robot, target_msg)
+        except (RequestError, IKError):
+            target = None
+        reached = robot.fk(np.asarray(q, dtype=float)) \
+            if q is not None and len(q) == robot.n else None
+        label = CODE_NAMES.get(code, str(code))
+        if target is not None and reached is not None:
+            dp, dr = pose_errors(target, reached)
+            label += f": {dp:.2g} m, {dr:.2g} rad"
+        self._markers_pub.publish(answer_markers(
+            robot.base_frame, self.get_clock().now().to_msg(), code, label, target, reached,
+            self._values["markers.scale"]))
 
     def destroy_node(self):
         with self._wake:
@@ -820,6 +1016,53 @@ class ResidualIKNode(Node):
         return self._in_service == 0
 
 
+
+class ManagedResidualIKNode(ResidualIKNode, LifecycleNode):
+    """The node as a managed (lifecycle) node, as Nav2's servers are. It starts
+    unconfigured; ``configure`` loads the robot and warms the solver up and opens the
+    inputs (joint_states, tf), ``activate`` opens solve_ik, target_pose and the periodic
+    outputs, ``deactivate`` closes those again (teleop stops, the robot and the joint
+    state stay), ``cleanup`` and ``shutdown`` drop the robot."""
+
+    MANAGED = True
+
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except IKError as exc:
+            self.get_logger().error(f"configure failed: {exc}")
+            self._cleanup()
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        self._activate()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._deactivate()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+
+def _managed(args) -> bool:
+    """``--lifecycle`` among the program's own arguments (before ``--ros-args``)."""
+    args = list(args)
+    own = args[:args.index("--ros-args")] if "--ros-args" in args else args
+    return "--lifecycle" in own
+
+
 def _params_file_dirs(args) -> list[str]:
     """Directories of the --params-file arguments, where relative urdf_path values live."""
     return [os.path.dirname(os.path.abspath(args[i + 1])) for i, a in enumerate(args)
@@ -843,8 +1086,10 @@ def main(args=None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, request_stop)
     logger = rclpy.logging.get_logger(NODE_NAME)
+    argv = args if args is not None else sys.argv
+    kind = ManagedResidualIKNode if _managed(argv) else ResidualIKNode
     try:
-        node = ResidualIKNode(config_dirs=_params_file_dirs(args or sys.argv))
+        node = kind(config_dirs=_params_file_dirs(argv))
     except ConfigError as exc:
         logger.error(f"invalid configuration, not starting: {exc}")
         rclpy.try_shutdown()
@@ -853,13 +1098,15 @@ def main(args=None) -> int:
         logger.error(f"cannot start: {type(exc).__name__}: {exc}")
         rclpy.try_shutdown()
         return 1
-    # The executor and the two solve threads hand the GIL to each other; Python's default
+    # The executor and the solve threads hand the GIL to each other; Python's default
     # 5 ms switch interval would add up to that to each service round trip.
     sys.setswitchinterval(0.0002)
     # Solves run on worker threads (teleop and service), so one executor thread suffices;
     # it is faster than rclpy's MultiThreadedExecutor (bench/node_bench.py).
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    if kind.MANAGED:
+        logger.info("managed node: waiting for the configure and activate transitions")
     try:
         # spin_once with a timeout, so that a signal is seen within 0.1 s
         while not stop.is_set() and rclpy.ok():

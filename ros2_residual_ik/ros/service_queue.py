@@ -47,6 +47,7 @@ class ServiceQueue:
         self._busy = 0          # jobs being served
         self._workers = workers
         self._closed = False
+        self._waiting_idle = 0  # wait_idle callers
         self._threads = [threading.Thread(target=self._work, name=f"{name}_worker_{k}",
                                           daemon=True) for k in range(workers)]
         self._threads.append(threading.Thread(target=self._reap, name=f"{name}_reaper",
@@ -72,6 +73,26 @@ class ServiceQueue:
         """(waiting, being served)."""
         with self._cond:
             return len(self._queue), self._busy
+
+    def shed_waiting(self, reason: str) -> None:
+        """Answer every waiting job with ``shed(job, reason)``; new ones are still taken."""
+        with self._cond:
+            waiting = list(self._queue)
+            self._queue.clear()
+        for job in waiting:
+            self._shed(job, reason)
+
+    def wait_idle(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s until no job is being served; True when none is."""
+        end = time.monotonic() + timeout
+        with self._cond:
+            self._waiting_idle += 1
+            try:
+                while self._busy and time.monotonic() < end:
+                    self._cond.wait(max(0.0, end - time.monotonic()))
+                return self._busy == 0
+            finally:
+                self._waiting_idle -= 1
 
     def close(self, timeout: float) -> bool:
         """Refuse new jobs, shed the waiting ones, and wait up to ``timeout`` s for the
@@ -113,8 +134,8 @@ class ServiceQueue:
             finally:
                 with self._cond:
                     self._busy -= 1
-                    if self._closed:
-                        self._cond.notify_all()     # close() waits for the last one
+                    if self._closed or self._waiting_idle:
+                        self._cond.notify_all()     # close() or wait_idle() waits
                     elif self._queue:
                         self._head.notify()         # a worker was freed: recheck the head
 
