@@ -20,9 +20,13 @@ over the whole run. This process is its client.
    limits; every published joint_trajectory is checked point by point
    (``trajectory_problems``).
 2. Flood: valid requests at --flood-rate per second for --flood-seconds, from
-   --flood-clients client nodes, without waiting for answers. Each must be answered, by a
-   solution or busy (TIMED_OUT), within its timeout + 50 ms of being sent. The node's
-   ~/stats give the rate it took requests off the queue and its throughput.
+   --flood-clients client processes, without waiting for answers (they send and take
+   answers through the client handle, without an rclpy executor). Each must be answered,
+   by a solution or busy (TIMED_OUT), within its timeout + 50 ms of being sent; latency is
+   from sending to the DDS reception of the answer. The node's ~/stats give the rate it
+   took requests off the queue, its throughput and its own late answers (taken to
+   answered). A second, shorter flood at --overload-rate shows the drop rate above the
+   rate the node can take requests off the queue.
 3. Stream: target_pose at --stream-rate Hz for --stream-seconds, joint_states at 100 Hz;
    trajectories received, superseded and stale targets, bad points.
 4. Stop: SIGINT to the node above (exit code); then a second node gets a 2 s solve and
@@ -741,11 +745,22 @@ def flood_requests(robot, rng, count):
 
 def flood_worker(args):
     """One flood client (a process of its own): requests at --rate for --seconds from the
-    wall-clock time --start; every answer's latency and code to --out (JSON)."""
+    wall-clock time --start; every answer's times and code to --out (JSON).
+
+    It sends and takes answers through the client's handle, without an rclpy executor,
+    so that little of its own time goes into the figures: a request's latency is from
+    just before it is sent to the DDS reception time of its answer (both on this machine's
+    clock); the node's reply time is the answer's DDS source time."""
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from ros2_residual_ik import load_robot
     from ros2_residual_ik_interfaces.srv import SolveIK
     robot = load_robot(CONFIG)
-    client = Client(args.domain, name=f"flood_{args.seed}")
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=args.domain)
+    node = rclpy.create_node(f"flood_{args.seed}", context=ctx)
+    cli = node.create_client(SolveIK, "solve_ik", qos_profile=QoSProfile(
+        depth=100_000, reliability=ReliabilityPolicy.RELIABLE))
     count = int(args.rate * args.seconds)
     messages = []
     for T, seed in flood_requests(robot, np.random.default_rng(args.seed), count):
@@ -754,15 +769,29 @@ def flood_worker(args):
         req.seed.name = robot.joint_names
         req.seed.position = [float(v) for v in seed]
         messages.append(req)
-    if not client.cli.wait_for_service(timeout_sec=60.0):
+    if not cli.wait_for_service(timeout_sec=60.0):
         raise SystemExit("no service")
-    sent = np.full(count, np.nan)
-    answered = np.full(count, np.nan)
+    sent = np.zeros(count, dtype=np.int64)
+    source = np.zeros(count, dtype=np.int64)
+    received = np.zeros(count, dtype=np.int64)
     codes = np.zeros(count, dtype=np.int64)
+    index = {}
+    lock = threading.Lock()
+    stop = threading.Event()
 
-    def done(k, future):
-        answered[k] = time.monotonic()
-        codes[k] = future.result().error_code
+    def receive():
+        while not stop.is_set():
+            with lock:
+                header, response = cli.handle.take_response(SolveIK.Response)
+            if header is None:
+                time.sleep(0.0005)
+                continue
+            k = index.get(header.request_id.sequence_number)
+            if k is not None:
+                source[k], received[k] = header.source_timestamp, header.received_timestamp
+                codes[k] = response.error_code
+    receiver = threading.Thread(target=receive, daemon=True)
+    receiver.start()
     while time.time() < args.start:
         time.sleep(0.001)
     cpu0 = time.process_time()
@@ -771,18 +800,25 @@ def flood_worker(args):
         wait = t0 + k / args.rate - time.monotonic()
         if wait > 0:
             time.sleep(wait)
-        sent[k] = time.monotonic()
-        client.cli.call_async(req).add_done_callback(lambda f, k=k: done(k, f))
+        with lock:
+            sent[k] = time.time_ns()
+            index[cli.handle.send_request(req)] = k
     send_seconds = time.monotonic() - t0
     cpu = time.process_time() - cpu0
     end = time.monotonic() + 3.0
-    while time.monotonic() < end and np.isnan(answered).any():
+    while time.monotonic() < end and np.any(received == 0):
         time.sleep(0.05)
+    stop.set()
+    receiver.join(2.0)
+    answered = received > 0
     with open(args.out, "w") as f:
-        json.dump({"sent": sent.tolist(), "answered": answered.tolist(),
+        json.dump({"sent": (sent * 1e-9).tolist(),
+                   "answered": np.where(answered, received * 1e-9, np.nan).tolist(),
+                   "replied": np.where(answered, source * 1e-9, np.nan).tolist(),
                    "codes": codes.tolist(), "send_seconds": send_seconds,
                    "cpu_seconds": cpu}, f)
-    client.close()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
     return 0
 
 
@@ -808,17 +844,20 @@ def flood_phase(client, node, domain, args, rate, seconds, label):
     for w in workers:
         w.wait(timeout=seconds + 120)
     stats1 = client.fresh_stats()
-    sent, lat, codes, send_seconds, client_cpu = [], [], [], [], 0.0
+    sent, lat, reply, codes, send_seconds, client_cpu = [], [], [], [], [], 0.0
     for out in outs:
         with open(out) as f:
             data = json.load(f)
-        s, a, c = (np.array(data[k]) for k in ("sent", "answered", "codes"))
+        s, a, rp, c = (np.array(data[k], dtype=float) for k in ("sent", "answered",
+                                                                 "replied", "codes"))
         sent.append(s)
         lat.append(a - s)
+        reply.append(rp - s)
         codes.append(c)
         send_seconds.append(data["send_seconds"])
         client_cpu += data["cpu_seconds"] / seconds
     sent, lat, codes = np.concatenate(sent), np.concatenate(lat), np.concatenate(codes)
+    reply = np.concatenate(reply)
     ok = ~np.isnan(lat)
     timeout = 0.005             # every flood request uses the default solver.timeout
     late = int(np.sum(lat[ok] > timeout + 0.05))
@@ -833,6 +872,7 @@ def flood_phase(client, node, domain, args, rate, seconds, label):
             "drop_rate": float((~ok).sum() / max(1, sent.size)),
             "answered_late": late, "codes": {str(k): v for k, v in code_counts.items()},
             "latency_all": percentiles(lat[ok] * 1e3),
+            "node_reply_after_send": percentiles(reply[ok] * 1e3),
             "latency_busy": percentiles(lat[ok & (codes == TIMED_OUT)] * 1e3),
             "latency_solved": percentiles(lat[ok & (codes != TIMED_OUT)] * 1e3),
             "node_taken": taken, "node_taken_per_s": taken / seconds,
@@ -928,11 +968,30 @@ def sigterm_phase(domain, args, robot):
 
 
 def markdown(r):
-    a, s = r["adversarial"], r["stream"]
     lines = [f"# Robustness benchmark ({r['date']})", "",
              f"Command: `{r['command']}`  ", f"Machine: {r['machine']}  ",
-             f"Load average at start / end: {r['load_start']} / {r['load_end']}", "",
-             "## Adversarial requests (panda, over DDS, garbage on both topics)", "",
+             f"Load average at start / end: {r['load_start']} / {r['load_end']}", ""]
+    if "adversarial" in r:
+        lines += _adversarial_lines(r)
+    if r["floods"]:
+        lines += _flood_lines(r)
+    if "stream" in r:
+        lines += _stream_lines(r)
+    lines += ["## Memory and exit", "",
+              f"RSS after warm-up {r['rss']['start_mib']:.1f} MiB, at the end "
+              f"{r['rss']['end_mib']:.1f} MiB, peak {r['rss']['peak_mib']:.1f} MiB: growth "
+              f"{r['rss']['growth_mib']:.1f} MiB over {r['rss']['seconds']:.0f} s.  ",
+              f"Exit code on SIGINT: {r['exit_sigint']}."]
+    if "sigterm" in r:
+        lines.append(f"On SIGTERM during a solve: {r['sigterm']['exit_code']} (answers "
+                     f"{r['sigterm']['answers']}).")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def _adversarial_lines(r):
+    a = r["adversarial"]
+    lines = ["## Adversarial requests (panda, over DDS, garbage on both topics)", "",
              "| requests | answered | false successes | undocumented codes | disallowed codes "
              "| node crashes | trajectories checked | points | bad points |",
              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
@@ -942,8 +1001,12 @@ def markdown(r):
              f"| {a['trajectories_checked']['trajectories']} "
              f"| {a['trajectories_checked']['points']} "
              f"| {a['trajectories_checked']['bad_points']} |", "",
-             f"Codes: {a['codes']}; {a['seconds']:.1f} s.", "",
-             "## Service floods", "",
+             f"Codes: {a['codes']}; {a['seconds']:.1f} s.", ""]
+    return lines
+
+
+def _flood_lines(r):
+    lines = ["## Service floods", "",
              "| rate req/s x s | clients | sent | answered | unanswered (drop rate) "
              "| later than timeout + 50 ms (client / in node) | busy | solved "
              "| taken by node /s | throughput /s | latency median / p99 / max ms "
@@ -960,8 +1023,13 @@ def markdown(r):
             f"| {lat.get('median_ms', math.nan):.1f} / {lat.get('p99_ms', math.nan):.1f} / "
             f"{lat.get('max_ms', math.nan):.1f} "
             f"| {f['node_cpu_cores']:.2f} / {f['clients_cpu_cores']:.2f} |")
+    return lines + [""]
+
+
+def _stream_lines(r):
+    s = r["stream"]
     n = s["node"]
-    lines += ["", "## target_pose burst", "",
+    return ["## target_pose burst", "",
               "| rate x s | sent | received | solved | superseded | stale | failed "
               "| trajectories | bad points | last reaches last target |",
               "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
@@ -970,14 +1038,7 @@ def markdown(r):
               f"| {n['targets_stale']} | {n['targets_failed']} "
               f"| {s['trajectories_checked']['trajectories']} "
               f"| {s['trajectories_checked']['bad_points']} "
-              f"| {s['last_trajectory_reaches_last_target']} |", "",
-              "## Memory and exit", "",
-              f"RSS after warm-up {r['rss']['start_mib']:.1f} MiB, at the end "
-              f"{r['rss']['end_mib']:.1f} MiB, peak {r['rss']['peak_mib']:.1f} MiB: growth "
-              f"{r['rss']['growth_mib']:.1f} MiB over {r['rss']['seconds']:.0f} s.  ",
-              f"Exit code on SIGINT: {r['exit_sigint']}; on SIGTERM during a solve: "
-              f"{r['sigterm']['exit_code']} (answers {r['sigterm']['answers']}).", ""]
-    return "\n".join(lines)
+              f"| {s['last_trajectory_reaches_last_target']} |", ""]
 
 
 def main(argv=None):
@@ -995,6 +1056,10 @@ def main(argv=None):
     ap.add_argument("--stream-seconds", type=float, default=60.0)
     ap.add_argument("--quick", action="store_true",
                     help="2000 adversarial, 10 s floods and stream")
+    ap.add_argument("--only", default="adversarial,flood,stream,stop",
+                    help="phases to run (a comma list of adversarial, flood, stream, stop)")
+    ap.add_argument("--node-param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="a parameter for the node under test, e.g. service.qos_depth:=50")
     ap.add_argument("--seed", type=int, default=9)
     ap.add_argument("--out", default=os.path.join(ROOT, "bench", "results"))
     # a flood client process (started by the run itself)
@@ -1022,7 +1087,9 @@ def main(argv=None):
                          f"{platform.python_version()}",
               "settings": vars(args), "load_start": " ".join(f"{x:.2f}"
                                                              for x in os.getloadavg())}
-    node = NodeProcess(domain, os.path.join(args.out, "node-robustness.log"))
+    phases = set(args.only.split(","))
+    node = NodeProcess(domain, os.path.join(args.out, "node-robustness.log"),
+                       extra=[x for p in args.node_param for x in ("-p", p)])
     client = Client(domain)
     rng = np.random.default_rng(args.seed)
     try:
@@ -1038,18 +1105,21 @@ def main(argv=None):
         rss_start = (time.monotonic(), rss_kib(node.proc.pid))
         progress(f"adversarial: {args.adversarial} requests, garbage at {args.garbage_rate:g} "
                  "Hz on joint_states and target_pose")
-        report["adversarial"] = adversarial_phase(client, robot, args, rng)
+        if "adversarial" in phases:
+            report["adversarial"] = adversarial_phase(client, robot, args, rng)
         report["floods"] = []
         for rate, seconds, label in ((args.flood_rate, args.flood_seconds, "flood"),
                                      (args.overload_rate, args.overload_seconds, "overload")):
-            if rate > 0 and seconds > 0:
+            if rate > 0 and seconds > 0 and "flood" in phases:
                 progress(f"{label}: {rate:g} requests/s for {seconds:g} s from "
                          f"{args.flood_clients} client processes")
                 report["floods"].append(flood_phase(client, node, domain, args, rate, seconds,
                                                     label))
                 progress(f"  {report['floods'][-1]}")
-        progress(f"stream: target_pose at {args.stream_rate:g} Hz for {args.stream_seconds:g} s")
-        report["stream"] = stream_phase(client, robot, args, rng)
+        if "stream" in phases:
+            progress(f"stream: target_pose at {args.stream_rate:g} Hz for "
+                     f"{args.stream_seconds:g} s")
+            report["stream"] = stream_phase(client, robot, args, rng)
         report["node_alive_after_all"] = node.alive()
         time.sleep(1.5)
         samples = [kib for t, kib in node.rss if t >= rss_start[0]]
@@ -1062,8 +1132,9 @@ def main(argv=None):
     finally:
         client.close()
         report["exit_sigint"] = node.stop(signal.SIGINT)
-    progress("SIGTERM during a solve, on a second node")
-    report["sigterm"] = sigterm_phase(domain + 1, args, robot)
+    if "stop" in phases:
+        progress("SIGTERM during a solve, on a second node")
+        report["sigterm"] = sigterm_phase(domain + 1, args, robot)
     report["load_end"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
     stamp = time.strftime("%Y%m%d-%H%M%S")
     base = os.path.join(args.out, f"robustness-{stamp}")

@@ -386,3 +386,38 @@ def test_dds_smoke_fuzzed_requests_with_garbage_on_the_topics(context):
             e.shutdown()
         client.destroy_node()
         node.destroy_node()
+
+
+def test_the_rules_flag_a_false_success_a_wrong_code_and_a_bad_point():
+    """The benchmark's rules can fail: a SUCCESS off the pose, a code the input does not
+    allow, and a trajectory point outside a limit are each reported."""
+    ctx = rules.Context(ROBOT, FRAMES, state_fresh=True)
+    q = ROBOT.mid + 0.1
+    T = ROBOT.fk(q)
+    req = SolveIK.Request()
+    req.target.pose = Pose()
+    p, o = req.target.pose.position, req.target.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in T[:3, 3])
+    o.x, o.y, o.z, o.w = (float(v) for v in rules._quaternion(T))
+    req.seed.position = [float(v) for v in ROBOT.mid]
+    good = SolveIK.Response(success=True, error_code=SolveIK.Response.SUCCESS)
+    good.solution.name = NAMES
+    good.solution.position = [float(v) for v in q]
+    assert rules.answer_problems(ctx, req, good)[0] == []
+    wrong = SolveIK.Response(success=True, error_code=SolveIK.Response.SUCCESS)
+    wrong.solution.name = NAMES
+    wrong.solution.position = [float(v) for v in q + 1e-3]
+    assert any("FALSE SUCCESS" in x for x in rules.answer_problems(ctx, req, wrong)[0])
+    refused = SolveIK.Response(success=False, error_code=SolveIK.Response.FRAME_TRANSFORM_FAILURE)
+    assert any("not allowed" in x for x in rules.answer_problems(ctx, req, refused)[0])
+    odd = SolveIK.Response(success=False, error_code=-99)
+    assert any("undocumented" in x for x in rules.answer_problems(ctx, req, odd)[0])
+    msg = JointTrajectory()
+    msg.joint_names = NAMES
+    from trajectory_msgs.msg import JointTrajectoryPoint
+    for k, row in enumerate([ROBOT.mid, ROBOT.upper + 1e-3]):
+        msg.points.append(JointTrajectoryPoint(positions=[float(v) for v in row],
+                                               velocities=[0.0] * ROBOT.n,
+                                               accelerations=[0.0] * ROBOT.n))
+        msg.points[-1].time_from_start.nanosec = 1000 * k
+    assert any("outside a limit" in x for x in rules.trajectory_problems(ROBOT, msg))
