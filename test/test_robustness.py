@@ -281,6 +281,50 @@ def test_two_workers_answer_a_short_request_during_a_long_one(context):
         h.close()
 
 
+def test_deactivating_a_managed_node_answers_what_it_took(context):
+    """deactivate while a 3 s solve runs and one request waits: the waiting one is answered
+    busy at once, the running one when its solve ends, and only then does solve_ik go."""
+    from ros2_residual_ik.ros.node import ManagedResidualIKNode
+    node = ManagedResidualIKNode(context=context, namespace="/deact",
+                                 parameter_overrides=overrides(service__max_queue_wait=30.0))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    client = rclpy.create_node("deact_client", namespace="/deact", context=context)
+    client_executor = SingleThreadedExecutor(context=context)
+    client_executor.add_node(client)
+    threads = [threading.Thread(target=e.spin, daemon=True)
+               for e in (executor, client_executor)]
+    for t in threads:
+        t.start()
+    try:
+        node.trigger_configure()
+        node.trigger_activate()
+        cli = client.create_client(SolveIK, "solve_ik")
+        assert cli.wait_for_service(timeout_sec=10.0)
+        robot = node._robot
+        long_call = cli.call_async(request_for(unreachable(robot), seed=Q_HOME, timeout=3.0))
+        assert wait_for(lambda: node._service_queue.pending() == (0, 1))
+        queued = cli.call_async(request_for(goal(robot), seed=Q_HOME))
+        assert wait_for(lambda: node._service_queue.pending() == (1, 1))
+        deactivating = threading.Thread(target=node.trigger_deactivate, daemon=True)
+        deactivating.start()
+        assert wait_for(lambda: queued.done())
+        assert queued.result().error_code == C.TIMED_OUT
+        assert "deactivated" in queued.result().message
+        assert not long_call.done()          # still solving; the service is still there
+        assert wait_for(lambda: long_call.done(), 20.0)
+        assert long_call.result().error_code == C.NO_IK_SOLUTION
+        deactivating.join(10.0)
+        assert not deactivating.is_alive()
+        stats = node.stats()
+        assert stats["service_calls"] == stats["service_answered"] == 2
+    finally:
+        for e in (executor, client_executor):
+            e.shutdown()
+        client.destroy_node()
+        node.destroy_node()
+
+
 # -- faults --------------------------------------------------------------------------------
 
 class StatePublisher:
