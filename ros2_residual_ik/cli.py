@@ -2,6 +2,7 @@
 client for the running node (``call``, ``send-target``)."""
 import argparse
 import json
+import os
 import sys
 
 import numpy as np
@@ -43,7 +44,9 @@ def _result_dict(robot, result):
 
 
 def cmd_solve(args):
-    robot = load_robot(args.robot)
+    # a path is read as given; a bare name ('panda', 'panda.yaml') may be a shipped file
+    robot = load_robot(args.robot if os.path.dirname(args.robot) else
+                       find_robot_config(args.robot))
     target = pose_to_matrix(*parse_pose(args.target, args.position_only))
     seed = parse_numbers(args.seed, "--seed") if args.seed else None
     options = _options(args.option)
@@ -106,7 +109,8 @@ def build_parser():
     sub.required = True
 
     p = sub.add_parser("solve", help="solve one IK problem offline (no ROS needed)")
-    p.add_argument("--robot", required=True, help="robot parameter file (config/*.yaml)")
+    p.add_argument("--robot", required=True,
+                   help="robot parameter file, or a shipped robot's name (panda, ur5, ...)")
     p.add_argument("--target", required=True, metavar='"x y z qx qy qz qw"',
                    help="target pose in the base frame")
     p.add_argument("--seed", metavar='"q1 ... qn"', help="initial joint values")
