@@ -46,6 +46,23 @@ def count(v) -> Optional[str]:
         else f"must be an integer >= 1, got {v!r}"
 
 
+def count_up_to(limit: int) -> Check:
+    """An integer in [1, limit]: the bounds on what a message or a setting may make the
+    node allocate."""
+    def check(v) -> Optional[str]:
+        return None if isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= limit \
+            else f"must be an integer in [1, {limit}], got {v!r}"
+    check.constraint = f"integer in [1, {limit}]"
+    return check
+
+
+def period(v) -> Optional[str]:
+    """A trajectory sample period: at least 1 ms (a 1 kHz controller), so that one motion
+    cannot ask for millions of points."""
+    return None if _number(v) and 1e-3 <= v <= 1.0 else \
+        f"must lie in [0.001, 1] s, got {v!r}"
+
+
 def text(v) -> Optional[str]:
     return None if isinstance(v, str) else f"must be a string, got {v!r}"
 
@@ -65,7 +82,7 @@ points = one_of(*POINTS)
 
 CONSTRAINTS = {positive: "> 0", non_negative: ">= 0 (0: off)", fraction: "in (0, 1]",
                boolean: "true | false", count: "integer >= 1", text: "", anything: "",
-               points: " | ".join(POINTS)}
+               period: "in [0.001, 1]", points: " | ".join(POINTS)}
 
 
 @dataclass(frozen=True)
@@ -84,7 +101,8 @@ class ParameterSpec:
         return ParameterDescriptor(
             name=self.name, description=self.description, read_only=self.read_only,
             type=kind or ParameterType.PARAMETER_NOT_SET, dynamic_typing=kind is None,
-            additional_constraints=CONSTRAINTS.get(self.check, ""))
+            additional_constraints=CONSTRAINTS.get(
+                self.check, getattr(self.check, "constraint", "")))
 
 
 NODE_PARAMETERS = [
@@ -101,6 +119,25 @@ NODE_PARAMETERS = [
                   boolean),
     ParameterSpec("teleop.approximate_max_error", 0.01, "largest position error [m] (and "
                   "orientation error [rad]) an approximate teleop goal may have", positive),
+    # -- load: the solve_ik service's queue (README: Load and busy answers) --
+    ParameterSpec("service.qos_depth", 10, "depth of the solve_ik request queue in DDS "
+                  "(reliable, keep last; 10 as ROS's default): requests beyond it while the "
+                  "node cannot take them off are lost in DDS, unseen by the node; a deeper "
+                  "queue loses fewer in a burst but lets them wait longer",
+                  count_up_to(100_000), read_only=True),
+    ParameterSpec("service.workers", 1, "threads that solve SolveIK requests, each with "
+                  "its own solver", count_up_to(64), read_only=True),
+    ParameterSpec("service.queue_size", 8, "requests that may wait for a worker; one "
+                  "more is answered TIMED_OUT (busy) at once", count_up_to(100_000)),
+    ParameterSpec("service.max_queue_wait", 0.02, "a request that has waited this long "
+                  "[s] for a worker is answered TIMED_OUT (busy)", positive),
+    # -- input bounds (README: Error codes) --
+    ParameterSpec("limits.max_frame_id_length", 256, "longest header.frame_id accepted; "
+                  "a longer one is answered FRAME_TRANSFORM_FAILURE", count_up_to(1_000_000)),
+    ParameterSpec("limits.max_joint_state_length", 256, "most entries in any array of a "
+                  "seed or a joint_states message; a longer seed is answered "
+                  "INVALID_ROBOT_STATE, a longer joint_states message is ignored",
+                  count_up_to(1_000_000)),
 ]
 
 # tf lookups, /diagnostics and RViz markers (README "Frames", "Diagnostics", "Markers")
@@ -127,7 +164,7 @@ INTERFACE_PARAMETERS = [
 ]
 
 _TRAJECTORY_TEXT = {
-    "sample_period": ("trajectory sample period [s]", positive),
+    "sample_period": ("trajectory sample period [s]", period),
     "velocity_scaling": ("fraction of max_velocity to use", fraction),
     "acceleration_scaling": ("fraction of max_acceleration to use", fraction),
     "jerk_scaling": ("fraction of max_jerk to use", fraction),
@@ -140,7 +177,8 @@ _TRAJECTORY_TEXT = {
     "cartesian": ("true: move the tip along a straight line (lerp + slerp)", boolean),
     "cartesian_step": ("largest translation between Cartesian waypoints [m]", positive),
     "cartesian_angle_step": ("largest rotation between Cartesian waypoints [rad]", positive),
-    "cartesian_max_waypoints": ("refuse straight lines needing more waypoints", count),
+    "cartesian_max_waypoints": ("refuse straight lines needing more waypoints",
+                                count_up_to(100_000)),
     "max_joint_jump": ("largest joint change between Cartesian waypoints [rad or m]; a "
                        "bigger one is a branch jump and is refused", positive),
 }
@@ -248,9 +286,8 @@ def markdown_table() -> str:
             "|---|---|---|---|---|"]
     for spec in NODE_PARAMETERS + INTERFACE_PARAMETERS + TRAJECTORY_PARAMETERS + \
             SOLVER_PARAMETERS:
-        allowed = CONSTRAINTS.get(spec.check, "") or ("checked by the solver"
-                                                     if spec.name.startswith("solver.")
-                                                     else "")
+        allowed = CONSTRAINTS.get(spec.check, "") or getattr(spec.check, "constraint", "") \
+            or ("checked by the solver" if spec.name.startswith("solver.") else "")
         allowed = allowed.replace(" | ", " or ")
         rows.append(f"| `{spec.name}` | {_cell(spec.default)} | {allowed} | "
                     f"{'no (start-up)' if spec.read_only else 'yes'} | "
