@@ -37,6 +37,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-llvmlite</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- Ruckig's Python bindings come from PyPI (pip install ruckig) -->
   <exec_depend>python3-ruckig-pip</exec_depend>

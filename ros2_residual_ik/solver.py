@@ -344,27 +344,32 @@ SELF_MOTION_SPREAD = 0.5
 SEED_SPREAD = 1.0
 
 
-def _restart_seed(robot, problem, best, restarts, rng, mode, q_seed):
+def _restart_seed(robot, problem, best, restarts, rngs, mode, q_seed):
     """The start of the next attempt (see SELF_MOTION_SPREAD): uniform in speed mode or
-    before anything converged; otherwise the cycle best's neighbourhood, (seed's
-    neighbourhood,) uniform."""
+    before anything converged; otherwise the cycle uniform, the best's neighbourhood,
+    (the seed's neighbourhood). The uniform starts come from their own stream ``rngs[0]``,
+    speed mode's, so distance and objective modes try every start speed mode would, in
+    the same order, and never return a worse answer given the restarts; the
+    neighbourhoods draw from ``rngs[1]``."""
+    uniform, local = rngs
     lo = np.where(robot.limited, robot.lower, -np.inf)
     hi = np.where(robot.limited, robot.upper, np.inf)
     cycle = 3 if mode == "distance" else 2
     k = restarts % cycle
-    if mode == "speed" or (best is None and k == 0):
-        return robot.random_q(rng)
-    if k == 0 and robot.n > problem.rows.size:
+    if mode == "speed" or k == 0:
+        return robot.random_q(uniform)
+    if k == 1 and best is not None and robot.n > problem.rows.size:
         q_best = best[1][0]
         J = robot.jacobian(q_best)[problem.rows]
         _, _, Vt = np.linalg.svd(J)
         N = Vt[problem.rows.size:].T
-        return np.clip(q_best + N @ rng.normal(0.0, SELF_MOTION_SPREAD, N.shape[1]), lo, hi)
-    if k == 1 and cycle == 3:
+        return np.clip(q_best + N @ local.normal(0.0, SELF_MOTION_SPREAD, N.shape[1]),
+                       lo, hi)
+    if k == 2:
         sigma = np.where(robot.limited, np.minimum(SEED_SPREAD, 0.25 * (hi - lo)),
                          SEED_SPREAD)
-        return np.clip(q_seed + rng.normal(0.0, 1.0, robot.n) * sigma, lo, hi)
-    return robot.random_q(rng)
+        return np.clip(q_seed + local.normal(0.0, 1.0, robot.n) * sigma, lo, hi)
+    return robot.random_q(uniform)
 
 
 _HIST_EMPTY = np.empty(0)
@@ -497,7 +502,9 @@ class Solver:
             if time.perf_counter() >= deadline:
                 break
             if rng is None:
-                rng = np.random.default_rng(s.random_seed)
+                streams = np.random.SeedSequence(s.random_seed).spawn(2)
+                rng = (np.random.default_rng(s.random_seed),
+                       np.random.default_rng(streams[1]))
             q_start = _restart_seed(robot, problem, best, restarts, rng, s.mode, q_seed)
             restarts += 1
         if best is not None:
