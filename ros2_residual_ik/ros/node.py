@@ -15,6 +15,9 @@ Interfaces (names relative to the node's namespace):
   publishes  ~/markers         visualization_msgs/MarkerArray (markers.enabled)
   subscribes /tf, /tf_static   tf2_msgs/TFMessage (tf.enabled; tf2_ros when installed)
 
+Every SUCCESS, answered or published, first passes ``guard.check_answer``: FK of the joints
+against the request's own pose, built independently of the solver's input path.
+
 The node is glue: parameters come from ``parameters``, message conversions from
 ``conversions``, IK from ``Solver``, motion from ``plan_motion``, target frames from
 ``tf`` (the core's FrameBuffer), health from ``diagnostics`` and RViz markers from
@@ -25,11 +28,11 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
 import threading
 import time
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -37,13 +40,13 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
-from rclpy.task import Future
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
@@ -58,16 +61,26 @@ from ..frames import FrameTransformError
 from ..oracle import pose_errors
 from ..planning import CommandTimeline, PlanningError, plan_motion
 from ..robot import Robot
-from ..solver import MODES, Solver
+from ..solver import MODES, Solver, check_seed
 from ..trajectory import MotionState
 from . import diagnostics, parameters
-from .conversions import (fixed_frames_from_parameters, joint_trajectory, matrix_from_pose,
-                          seed_from_joint_state, stamp_seconds)
+from .conversions import (fixed_frames_from_parameters, joint_state_size_error,
+                          joint_trajectory, matrix_from_pose, seed_from_joint_state, shorten,
+                          stamp_seconds)
+from .guard import AnswerRejected, check_answer, guard_frames
 from .markers import answer_markers
+from .service_queue import Job, ServiceQueue
 from .tf import create_transforms
 
 NODE_NAME = "residual_ik"
 Codes = SolveIK.Response
+# The codes a SolveIK answer may carry (README: Error codes). TIMED_OUT means "busy": the
+# request was not solved because the node was at capacity, or is shutting down.
+DOCUMENTED_CODES = (Codes.SUCCESS, Codes.NO_IK_SOLUTION, Codes.INVALID_GOAL_CONSTRAINTS,
+                    Codes.FRAME_TRANSFORM_FAILURE, Codes.INVALID_ROBOT_STATE,
+                    Codes.PLANNING_FAILED, Codes.TIMED_OUT, Codes.FAILURE)
+# Requests the executor takes off the DDS queue in one go (the others wait for the next).
+TAKE_BURST = 64
 CODE_NAMES = {getattr(Codes, n): n for n in dir(Codes)
               if n.isupper() and isinstance(getattr(Codes, n), int)}
 
@@ -93,6 +106,15 @@ def request_error(exc: IKError) -> RequestError:
     return RequestError(Codes.FAILURE, str(exc))
 
 
+def start_state(robot: Robot, q: np.ndarray, tolerance: float) -> np.ndarray:
+    """The start of a solve and of its motion: the seed or joint state with each limited
+    joint clipped into its limits when it is at most ``tolerance`` outside (encoder noise,
+    as the solver treats a seed); further out raises InvalidSeedError. Continuous joints
+    are left as they are, so that the motion starts where the joint is."""
+    check_seed(robot, q, tolerance)
+    return np.where(robot.limited, np.clip(q, robot.lower, robot.upper), q)
+
+
 class JointStateCache:
     """The latest position (and velocity, when given) of every configured joint, merged
     from (possibly partial) JointState messages, with the time each joint was last heard
@@ -105,6 +127,11 @@ class JointStateCache:
         self.dq = np.zeros(len(self.names))
         self.stamp = np.full(len(self.names), -np.inf)
         self.lock = threading.Lock()
+
+    def reset(self) -> None:
+        """Forget every joint's time (the clock changed): nothing is fresh until heard."""
+        with self.lock:
+            self.stamp[:] = -np.inf
 
     def update(self, names, positions, now, velocities=()) -> int:
         """Merge one message; the number of configured joints it carried, -1 if bad."""
@@ -157,24 +184,38 @@ class ResidualIKNode(Node):
         self._solve_lock = threading.Lock()     # one solve at a time; guards the swap below
         self._solver: Solver | None = None
         self._state: JointStateCache | None = None
-        self._stats = dict.fromkeys(("service_calls", "targets_received", "targets_solved",
+        self._stats = dict.fromkeys(("service_calls", "service_answered", "service_succeeded",
+                                     "service_busy", "service_late",
+                                     "service_in_node_max_ms", "guard_rejections",
+                                     "targets_received", "targets_solved",
                                      "targets_superseded", "targets_stale", "targets_failed",
                                      "targets_unreachable", "targets_branch_jump",
-                                     "targets_approximate", "trajectories_published"), 0)
+                                     "targets_approximate", "trajectories_published",
+                                     "joint_states_refused"), 0)
         self._stats_lock = threading.Lock()
         self._timeline = CommandTimeline()   # what the controller was last sent
         self.last_target_lag = None     # receive -> publish of the last teleop target [s]
         self._fixed_frames: dict = {}
+        self._guard_frames: dict = {}   # the guard's own copy, built by the oracle
         self._configured = False
         self._transforms = None         # tf lookups (tf.enabled), made by _configure
         self._inputs: list = []         # what _configure creates, _cleanup destroys
         self._outputs: list = []        # what _activate creates, _deactivate destroys
         self._state_group = MutuallyExclusiveCallbackGroup()
-        # Reentrant: requests are taken while one is being solved (the service worker
-        # orders them); a busy exclusive group made rclpy's executor spin on it.
-        self._service_group = ReentrantCallbackGroup()
-        self._service_worker = ThreadPoolExecutor(max_workers=1,
-                                                  thread_name_prefix="residual_ik_service")
+        # The service callback only files a request; the workers solve and answer it.
+        self._service_group = MutuallyExclusiveCallbackGroup()
+        self._service = None
+        self._service_queue = ServiceQueue(
+            values["service.workers"], values["service.queue_size"],
+            values["service.max_queue_wait"], self._serve_job, self._shed_job,
+            name="residual_ik_service")
+        self._worker_solvers = threading.local()   # each service worker's own Solver
+        self._deferred = {}             # id(response) -> request, until its header is known
+        self._in_service = 0            # solve_ik requests taken and not yet answered
+        self._in_service_lock = threading.Lock()
+        self._send_lock = threading.Lock()
+        self._last_state_msg = None     # clock time [s] of the last joint_states message
+        self._state_was_stale = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # Health on /diagnostics, as diagnostic_updater publishes it; the answers of each
         # period are kept for it (error code, solve time).
@@ -208,6 +249,8 @@ class ResidualIKNode(Node):
             self._set_solver(self._build_solver(values))
         self._fixed_frames = fixed_frames_from_parameters(
             values.get("fixed_frames.names", []), values.get("fixed_frames.poses", []))
+        self._guard_frames = guard_frames(values.get("fixed_frames.names", []),
+                                          values.get("fixed_frames.poses", []))
         group = self._state_group
         self._inputs.append(self.create_subscription(
             JointState, "joint_states", self._on_joint_state, qos_profile_sensor_data,
@@ -247,15 +290,33 @@ class ResidualIKNode(Node):
                 PoseStamped, "target_pose", self._on_target,
                 QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT),
                 callback_group=MutuallyExclusiveCallbackGroup()),
-            self.create_service(SolveIK, "solve_ik", self._on_solve,
-                                callback_group=self._service_group)]
+            self._create_service()]
+
+    def _create_service(self):
+        """solve_ik, with the queue depth of service.qos_depth. Every rclpy executor
+        answers a request by calling the service's send_response with the request's header
+        once the callback has returned; taking that call over gives the header, so that a
+        worker answers the request itself when its solve is done, and the executor never
+        waits on a solve."""
+        self._service = self.create_service(
+            SolveIK, "solve_ik", self._on_solve, callback_group=self._service_group,
+            qos_profile=QoSProfile(depth=self._values["service.qos_depth"],
+                                   history=HistoryPolicy.KEEP_LAST,
+                                   reliability=ReliabilityPolicy.RELIABLE))
+        self._send_response = self._service.send_response
+        self._service.send_response = self._on_send_response
+        return self._service
 
     def _deactivate(self) -> None:
         """Close what _activate opened and drop a pending teleop target; the robot, the
         solver and the joint state stay."""
+        # the requests taken are answered before the service goes
+        self._service_queue.shed_waiting("inactive")
+        self._service_queue.wait_idle(self._values["max_request_timeout"] + 0.5)
         with self._solve_lock:          # a solve in flight publishes first
             for entity in self._outputs:
                 self._destroy(entity)
+            self._service = None
             self._outputs.clear()
             with self._wake:
                 self._pending = None
@@ -348,6 +409,12 @@ class ResidualIKNode(Node):
             if error:
                 return SetParametersResult(successful=False, reason=error)
             values[p.name] = value
+        self._service_queue.capacity = values["service.queue_size"]
+        self._service_queue.max_wait = values["service.max_queue_wait"]
+        if any(p.name == "use_sim_time" for p in changes) and self._state is not None:
+            # joint times were taken on the other clock: none is fresh until heard again
+            self._state.reset()
+            self._last_state_msg = None
         if not self._configured:        # a managed node checks them when configured
             self._values = values
             self._planning = parameters.planning_settings(values)
@@ -373,19 +440,59 @@ class ResidualIKNode(Node):
         return SetParametersResult(successful=True)
 
     # -- inputs ---------------------------------------------------------------------------
+    def _now_seconds(self) -> float:
+        """Seconds on the node's clock: simulated time (/clock) with use_sim_time, else
+        monotonic time (immune to wall-clock steps). Joint-state staleness and target
+        ages are measured on it."""
+        clock = self.get_clock()
+        if clock.ros_time_is_active:
+            return clock.now().nanoseconds * 1e-9
+        return time.monotonic()
+
     def _on_joint_state(self, msg: JointState) -> None:
         state = self._state
-        if state is not None and state.update(msg.name, msg.position, time.monotonic(),
-                                              msg.velocity) < 0:
+        if state is None:
+            return
+        too_long = joint_state_size_error(msg, self._values["limits.max_joint_state_length"])
+        if too_long:
+            self._count("joint_states_refused")
+            self.get_logger().warning(f"joint_states message ignored: {too_long}",
+                                      throttle_duration_sec=5.0)
+            return
+        now = self._now_seconds()
+        if state.update(msg.name, msg.position, now, msg.velocity) < 0:
+            self._count("joint_states_refused")
             self.get_logger().warning(
                 f"joint_states message with {len(msg.name)} names and {len(msg.position)} "
                 "positions ignored", throttle_duration_sec=5.0)
+            return
+        if self._state_was_stale:
+            self._state_was_stale = False
+            gap = "" if self._last_state_msg is None else \
+                f" after {now - self._last_state_msg:.3f} s without"
+            self.get_logger().info(f"joint_states are back{gap}; teleop resumes")
+        self._last_state_msg = now
+
+    def _watch_state(self) -> None:
+        """Warn once when joint_states stop arriving for longer than joint_state_timeout
+        (teleop then stops following targets until they are back)."""
+        limit = self._values["joint_state_timeout"]
+        last = self._last_state_msg
+        if self._state_was_stale or limit <= 0 or last is None:
+            return
+        silent = self._now_seconds() - last
+        if silent > limit:
+            self._state_was_stale = True
+            self.get_logger().warning(
+                f"joint_states stale: no message for {silent:.3f} s (joint_state_timeout "
+                f"{limit:g} s); teleop targets are not followed, and solve_ik needs a seed, "
+                "until joint_states are back")
 
     def _current_state(self) -> np.ndarray:
         return self._measured_state().position
 
     def _measured_state(self) -> MotionState:
-        q, dq, age, missing = self._state.snapshot_with_velocity(time.monotonic())
+        q, dq, age, missing = self._state.snapshot_with_velocity(self._now_seconds())
         if missing:
             raise RequestError(Codes.INVALID_ROBOT_STATE,
                                f"no joint state yet for {missing} on joint_states; "
@@ -395,30 +502,95 @@ class ResidualIKNode(Node):
             raise RequestError(Codes.INVALID_ROBOT_STATE,
                                f"joint state is stale: {age:.3f} s old (joint_state_timeout "
                                f"{limit:g} s); publish joint_states or send a seed")
+        solver = self._solver
+        if solver is not None and solver.robot.n == q.size:
+            try:   # encoder noise just outside a limit is clipped, as for a seed
+                q = start_state(solver.robot, q, solver.settings.seed_limit_tolerance)
+            except InvalidSeedError as exc:
+                raise RequestError(Codes.INVALID_ROBOT_STATE,
+                                   "joint_states: " + str(exc).replace("seed ", "joint state ",
+                                                                       1)) from None
         return MotionState(q, dq, np.zeros_like(q))
 
     def _target(self, robot: Robot, msg: PoseStamped) -> tuple[np.ndarray, str]:
         """The target as a 4x4 in the base frame, and a note about its normalisation."""
+        T, note, _ = self._target_in_base(robot, msg)
+        return T, note
+
+    def _target_in_base(self, robot: Robot,
+                        msg: PoseStamped) -> tuple[np.ndarray, str, np.ndarray]:
+        """(the target as a 4x4 in the base frame, a note about its normalisation, the
+        pose of its frame in the base frame)."""
+        self._check_frame_id(msg.header.frame_id)
         T, note = matrix_from_pose(msg.pose)
+        base_from_frame = self._frame_pose(robot, msg)
+        return base_from_frame @ T, note, base_from_frame
+
+    def _frame_pose(self, robot: Robot, msg: PoseStamped) -> np.ndarray:
+        """The pose in the base frame of the frame ``msg`` is given in."""
         frame = msg.header.frame_id.lstrip("/")
         if frame in ("", robot.base_frame):
-            return T, note
+            return np.eye(4)
         if frame in self._fixed_frames:
-            return self._fixed_frames[frame] @ T, note
+            return self._fixed_frames[frame]
         if self._transforms is None:
             known = [robot.base_frame] + sorted(self._fixed_frames)
             raise RequestError(Codes.FRAME_TRANSFORM_FAILURE,
-                               f"target frame {frame!r} is not the base frame or a fixed "
-                               f"frame ({known}), and tf lookups are off (tf.enabled)")
+                               f"target frame {shorten(frame)} is not the base frame or a "
+                               f"fixed frame ({known}), and tf lookups are off (tf.enabled)")
         # The header stamp selects the time of the transform; 0 means the latest.
         try:
-            base_from_frame = self._transforms.lookup(
+            return self._transforms.lookup(
                 robot.base_frame, frame, stamp_seconds(msg.header.stamp),
                 self._values["tf.transform_tolerance"])
         except FrameTransformError as exc:
-            raise RequestError(Codes.FRAME_TRANSFORM_FAILURE, f"target frame {frame!r}: "
-                               f"{exc}") from None
-        return base_from_frame @ T, note
+            raise RequestError(Codes.FRAME_TRANSFORM_FAILURE, f"target frame "
+                               f"{shorten(frame)}: {exc}") from None
+
+    def _check_frame_id(self, frame_id: str) -> None:
+        limit = self._values["limits.max_frame_id_length"]
+        if len(frame_id) > limit:
+            raise RequestError(Codes.FRAME_TRANSFORM_FAILURE,
+                               f"target frame_id of {len(frame_id)} characters; at most "
+                               f"{limit} (limits.max_frame_id_length)")
+
+    # -- the last guard -------------------------------------------------------------------
+    def _guard_frame(self, robot: Robot, msg: PoseStamped,
+                     looked_up: np.ndarray | None) -> np.ndarray:
+        """The pose in the base frame of the request's frame, for the guard: its own
+        table for the base and the fixed frames; for a tf frame, the transform the request
+        was solved with (tf is the source for those)."""
+        frame = msg.header.frame_id.lstrip("/")
+        if frame in ("", robot.base_frame):
+            return np.eye(4)
+        if frame in self._guard_frames:
+            return self._guard_frames[frame]
+        if looked_up is not None and frame not in self._fixed_frames:
+            return looked_up
+        raise AnswerRejected(f"frame {shorten(frame)} is unknown to the guard")
+
+    def _verify(self, settings, robot: Robot, msg: PoseStamped, goal,
+                frame_pose: np.ndarray | None, trajectory=None,
+                bound: float | None = None) -> None:
+        """The last check before a SUCCESS (answered or published), on both paths: the
+        robot model is still the one solved for, and ``guard.check_answer`` holds for the
+        request's own PoseStamped (within ``bound`` instead of the solver's tolerance for
+        an approximate teleop goal). A mismatch is logged and raised as FAILURE."""
+        if self._robot is not robot:
+            raise RequestError(Codes.INVALID_ROBOT_STATE,
+                               "the robot model was replaced while this request was being "
+                               "solved (robot_description re-published); nothing was "
+                               "published; send the request again")
+        try:
+            check_answer(robot, settings, msg.pose, self._guard_frame(robot, msg, frame_pose),
+                         goal, None if trajectory is None else trajectory.positions, bound,
+                         None if trajectory is None else trajectory.velocities,
+                         None if trajectory is None else trajectory.accelerations)
+        except AnswerRejected as exc:
+            self._count("guard_rejections")
+            self.get_logger().error(f"internal error caught by the last guard, answer "
+                                    f"withheld: {exc}")
+            raise RequestError(Codes.FAILURE, f"internal error: {exc}") from None
 
     # -- output ---------------------------------------------------------------------------
     def _now(self) -> int:
@@ -449,11 +621,16 @@ class ResidualIKNode(Node):
         return measured
 
     def _move(self, solver: Solver, target: np.ndarray, goal: np.ndarray, now: int,
-              takeover: int, reference: MotionState, **options) -> tuple:
+              takeover: int, reference: MotionState, request_pose: PoseStamped,
+              frame_pose: np.ndarray, bound: float | None = None, **options) -> tuple:
         """Plan from ``reference`` to ``goal`` and send it: the running trajectory until
-        ``takeover``, then the new motion, stamped ``now``. (plan, message)"""
+        ``takeover``, then the new motion, stamped ``now``, once the last guard has passed
+        it against ``request_pose`` (within ``bound`` for an approximate teleop goal, else
+        the solver's tolerance). (plan, message)"""
         plan = plan_motion(solver, reference, target, self._planning, goal=goal, **options)
         traj = self._timeline.prefix(now, takeover, reference).then(plan.trajectory)
+        self._verify(solver.with_options(**options).settings, solver.robot, request_pose,
+                     plan.goal, frame_pose, traj, bound)
         msg = joint_trajectory(solver.robot.joint_names, traj, now)
         self._trajectory_pub.publish(msg)
         self._timeline.sent(now, traj)
@@ -469,30 +646,101 @@ class ResidualIKNode(Node):
             return dict(self._stats)
 
     def _publish_stats(self) -> None:
+        self._watch_state()
         data = self.stats()
         if self.last_target_lag is not None:
             data["last_target_lag"] = self.last_target_lag
         self._stats_pub.publish(String(data=json.dumps(data)))
 
     # -- service --------------------------------------------------------------------------
-    async def _on_solve(self, request, response):
-        """Hand the request to the service worker thread and wait for it without holding
-        the executor, so that a long solve never delays the other callbacks."""
-        done = Future(executor=self.executor)
-        done.add_done_callback(lambda _: None)  # its scheduling wakes the executor
+    def _on_solve(self, request, response):
+        """Take a request off the queue: it is handed to a service worker as soon as its
+        header is known (``_on_send_response``), so the executor only files it."""
+        self._count("service_calls")
+        self._deferred[id(response)] = request
+        return response
 
-        def work():
+    def _on_send_response(self, response, header) -> None:
+        """The executor's call to answer a request: queue it for a worker, which answers
+        it, or answer it busy at once when the queue is full or the node stopping. Then
+        take the requests already waiting in DDS too (up to TAKE_BURST), so that a burst
+        costs the executor one wake-up, not one each."""
+        request = self._deferred.pop(id(response), None)
+        if request is None:          # not one of ours to defer
+            self._reply(response, header)
+            return
+        self._file(request, response, header)
+        for _ in range(TAKE_BURST):
             try:
-                done.set_result(self._serve(request, response))
-            except BaseException as exc:  # _serve answers every error; keep the waiter
-                done.set_exception(exc)
-            else:   # after the answer is handed over: bookkeeping off the critical path
-                self._answered(request.target, response)
-        self._service_worker.submit(work)
-        return await done
+                with self._service.handle:
+                    request, header = self._service.handle.service_take_request(
+                        SolveIK.Request)
+            except Exception:        # the service is being destroyed
+                return
+            if header is None:
+                return
+            self._count("service_calls")
+            self._file(request, SolveIK.Response(), header)
+
+    def _file(self, request, response, header) -> None:
+        with self._in_service_lock:
+            self._in_service += 1
+        job = Job((request, response, header))
+        refused = self._service_queue.submit(job)
+        if refused is not None:
+            self._reply(self._busy(response, refused), header, job.arrival)
+
+    def _reply(self, response, header, taken_at: float | None = None,
+               budget: float = 0.0) -> None:
+        """Send one answer; for a request taken at ``taken_at`` (monotonic), count it in
+        the node's own latency figures (``service_late``: more than its ``budget`` + 50 ms
+        from being taken off the DDS queue to being answered)."""
+        try:
+            with self._send_lock:
+                self._send_response(response, header)
+        except Exception as exc:  # the node is being destroyed: nobody to answer
+            self.get_logger().warning(f"solve_ik answer not sent: {exc!r}")
+        finally:
+            if taken_at is not None:
+                elapsed = time.monotonic() - taken_at
+                with self._in_service_lock:
+                    self._in_service -= 1
+                with self._stats_lock:
+                    self._stats["service_in_node_max_ms"] = max(
+                        self._stats["service_in_node_max_ms"], round(elapsed * 1e3, 3))
+                    if elapsed > budget + 0.05:
+                        self._stats["service_late"] += 1
+
+    def _serve_job(self, job: Job) -> None:
+        request, response, header = job.payload
+        response = self._serve(request, response)
+        timeout = request.timeout if math.isfinite(request.timeout) else 0.0
+        budget = timeout if timeout > 0 else \
+            (self._solver.settings.timeout if self._solver is not None else 0.0)
+        self._reply(response, header, job.arrival, min(budget, 1e3))
+        self._answered(request.target, response)   # bookkeeping after the answer is out
+
+    def _shed_job(self, job: Job, reason: str) -> None:
+        request, response, header = job.payload
+        self._reply(self._busy(response, reason), header, job.arrival)
+
+    def _busy(self, response, reason: str):
+        """A TIMED_OUT answer: the request was not solved."""
+        queue = self._service_queue
+        why = {"queue full": f"{queue.capacity} requests already waiting "
+                             "(service.queue_size)",
+               "waited": f"no free worker within {queue.max_wait * 1e3:g} ms "
+                         "(service.max_queue_wait)",
+               "shutdown": "the node is shutting down",
+               "inactive": "the node is being deactivated"}[reason]
+        response.success = False
+        response.error_code = Codes.TIMED_OUT
+        response.message = f"busy, not solved: {why}; send it again later"
+        self._count("service_busy")
+        self._count("service_answered")
+        return response
 
     def _serve(self, request, response):
-        self._count("service_calls")
         t0 = time.perf_counter()
         try:
             try:
@@ -508,36 +756,56 @@ class ResidualIKNode(Node):
             response.success = False
             response.error_code = Codes.FAILURE
             response.message = f"internal error: {exc!r}"
+        if not response.success:
+            response.trajectory = JointTrajectory()   # only a SUCCESS carries a motion
+        if response.error_code == Codes.FAILURE:
+            response.solution = JointState()          # nothing to use in an internal error
         response.solve_time = response.solve_time or (time.perf_counter() - t0)
-        self.get_logger().debug(
-            f"solve_ik: code {response.error_code} in {response.solve_time * 1e3:.2f} ms, "
-            f"{response.iterations} it: {response.message}")
+        self._count("service_answered")
+        if response.success:
+            self._count("service_succeeded")
         return response
 
+    def _worker_solver(self) -> Solver | None:
+        """This service worker's own Solver with the node's current settings: each holds
+        its own scratch arrays, so workers solve side by side."""
+        base = self._solver
+        local = self._worker_solvers
+        if base is None:
+            return None
+        if getattr(local, "base", None) is not base:
+            local.base, local.solver = base, Solver(base.robot, **base.options)
+        return local.solver
+
     def _answer(self, request, response) -> None:
-        solver = self._solver
+        solver = self._worker_solver()
         if solver is None:
             raise RequestError(Codes.FAILURE, "no robot model yet (waiting for "
                                               "robot_description)")
         robot = solver.robot
-        limit = self._values["max_request_timeout"]
+        values = self._values
+        limit = values["max_request_timeout"]
         timeout = request.timeout
         if not math.isfinite(timeout) or timeout < 0 or timeout > limit:
             raise RequestError(Codes.INVALID_GOAL_CONSTRAINTS,
                                f"timeout {timeout!r} s is not in [0, {limit:g}] (0: default)")
         if request.mode and request.mode not in MODES:
             raise RequestError(Codes.INVALID_GOAL_CONSTRAINTS,
-                               f"mode {request.mode!r}; expected '' or one of "
+                               f"mode {shorten(request.mode)}; expected '' or one of "
                                f"{', '.join(MODES)}")
         options = {"mode": request.mode or None, "timeout": timeout or None,
                    "position_only": True if request.position_only else None}
-        T, note = self._target(robot, request.target)
+        T, note, frame_pose = self._target_in_base(robot, request.target)
+        too_long = joint_state_size_error(request.seed, values["limits.max_joint_state_length"])
+        if too_long:
+            raise RequestError(Codes.INVALID_ROBOT_STATE, f"seed too long: {too_long}")
         if len(request.seed.position) == 0 and len(request.seed.name) == 0:
             seed = self._current_state()
         else:
             seed = seed_from_joint_state(robot, request.seed)
-        with self._solve_lock:
-            result = solver.solve(T, seed, **options)
+        solver = solver.with_options(**options)
+        seed = start_state(robot, seed, solver.settings.seed_limit_tolerance)
+        result = solver.solve(T, seed)
         response.solution.header.stamp = self.get_clock().now().to_msg()
         response.solution.name = robot.joint_names
         response.solution.position = result.q.tolist()
@@ -556,9 +824,12 @@ class ResidualIKNode(Node):
                 takeover = self._takeover(now)
                 plan, response.trajectory = self._move(
                     solver, T, result.q, now, takeover,
-                    self._reference_state(now, takeover, seed), **options)
+                    self._reference_state(now, takeover, seed), request.target, frame_pose,
+                    **options)
             response.solution.position = plan.goal.tolist()
             message += f"; motion of {plan.trajectory.duration:.3f} s published"
+        else:
+            self._verify(solver.settings, robot, request.target, result.q, frame_pose)
         response.success = True
         response.error_code = Codes.SUCCESS
         response.message = message
@@ -567,7 +838,7 @@ class ResidualIKNode(Node):
     def _on_target(self, msg: PoseStamped) -> None:
         with self._wake:
             superseded = self._pending is not None
-            self._pending = (msg, time.monotonic())
+            self._pending = (msg, time.monotonic(), self._now_seconds())
             self._wake.notify()
         self._count("targets_received")
         if superseded:
@@ -587,9 +858,9 @@ class ResidualIKNode(Node):
     def _teleop_work(self) -> None:
         """Solve the latest target (older ones were superseded) until the node stops."""
         while (pending := self._take_target()) is not None:
-            msg, received = pending
+            msg, received, received_clock = pending
             limit = self._values["target_max_age"]
-            age = time.monotonic() - received
+            age = self._now_seconds() - received_clock
             stamp = stamp_seconds(msg.header.stamp)
             if stamp is not None:
                 age = max(age, self.get_clock().now().nanoseconds * 1e-9 - stamp)
@@ -624,9 +895,10 @@ class ResidualIKNode(Node):
         if solver is None:
             raise RequestError(Codes.FAILURE, "no robot model yet")
         robot = solver.robot
-        T, _ = self._target(robot, msg)
+        T, _, frame_pose = self._target_in_base(robot, msg)
         with self._solve_lock:
             now = self._now()
+            self._measured_state()   # stale joint_states stop teleop, even mid-motion
             takeover = self._takeover(now)
             reference = self._reference_state(now, takeover)
             result = solver.solve(T, robot.wrap(reference.position))
@@ -646,7 +918,9 @@ class ResidualIKNode(Node):
                     f"{self._planning.max_joint_jump:g}); another branch",
                     throttle_duration_sec=1.0)
                 return result.q.tolist(), Codes.PLANNING_FAILED
-            plan, _ = self._move(solver, T, result.q, now, takeover, reference)
+            bound = None if result.success else self._values["teleop.approximate_max_error"]
+            plan, _ = self._move(solver, T, result.q, now, takeover, reference, msg,
+                                 frame_pose, bound)
         self.last_target_lag = time.monotonic() - received
         self._count("targets_solved")
         return plan.goal.tolist(), Codes.SUCCESS
@@ -723,8 +997,24 @@ class ResidualIKNode(Node):
             self._wake.notify_all()
         if self._worker.is_alive() and self._worker is not threading.current_thread():
             self._worker.join(timeout=2.0)
-        self._service_worker.shutdown(wait=False, cancel_futures=True)
+        self._service_queue.close(timeout=0.0)
         return super().destroy_node()
+
+    def drain(self, executor, timeout: float) -> bool:
+        """Stop taking new work and answer what was taken: queued requests are answered
+        busy (shutting down), the ones being solved finish (up to ``timeout`` s), and the
+        executor is spun until every answer has been sent. True when none was left."""
+        closer = threading.Thread(target=self._service_queue.close, args=(timeout,),
+                                  daemon=True)
+        closer.start()
+        end = time.monotonic() + timeout + 1.0
+        while (closer.is_alive() or self._in_service > 0) and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)   # new requests are answered busy
+        for _ in range(5):
+            executor.spin_once(timeout_sec=0.01)
+        time.sleep(0.1)       # let DDS hand the last answers over before the node goes
+        return self._in_service == 0
+
 
 
 class ManagedResidualIKNode(ResidualIKNode, LifecycleNode):
@@ -781,10 +1071,20 @@ def _params_file_dirs(args) -> list[str]:
 
 def main(args=None) -> int:
     try:
-        rclpy.init(args=args)
+        # SIGINT and SIGTERM are the node's own (below): it answers what it has taken
+        # before it stops, instead of rclpy shutting the context under a running solve.
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:
         print(f"[{NODE_NAME}] cannot initialise ROS: {exc}", file=sys.stderr)
         return 2
+    stop = threading.Event()
+
+    def request_stop(signum, frame):
+        if stop.is_set():        # a second signal: stop waiting for solves in progress
+            raise KeyboardInterrupt
+        stop.set()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, request_stop)
     logger = rclpy.logging.get_logger(NODE_NAME)
     argv = args if args is not None else sys.argv
     kind = ManagedResidualIKNode if _managed(argv) else ResidualIKNode
@@ -798,7 +1098,7 @@ def main(args=None) -> int:
         logger.error(f"cannot start: {type(exc).__name__}: {exc}")
         rclpy.try_shutdown()
         return 1
-    # The executor and the two solve threads hand the GIL to each other; Python's default
+    # The executor and the solve threads hand the GIL to each other; Python's default
     # 5 ms switch interval would add up to that to each service round trip.
     sys.setswitchinterval(0.0002)
     # Solves run on worker threads (teleop and service), so one executor thread suffices;
@@ -808,13 +1108,22 @@ def main(args=None) -> int:
     if kind.MANAGED:
         logger.info("managed node: waiting for the configure and activate transitions")
     try:
-        executor.spin()
+        # spin_once with a timeout, so that a signal is seen within 0.1 s
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        if stop.is_set():
+            grace = node._values["max_request_timeout"] + 0.5
+            logger.info(f"stopping: answering the requests taken (waiting up to {grace:g} s "
+                        "for solves in progress)")
+            if not node.drain(executor, grace):
+                logger.warning("stopped with requests still being solved")
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
+    logger.info("stopped")
     return 0
 
 
