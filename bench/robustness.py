@@ -57,6 +57,7 @@ sys.path.insert(0, ROOT)
 import numpy as np  # noqa: E402
 
 from ros2_residual_ik.oracle import check_solution, limit_excess, pose_matrix  # noqa: E402
+from ros2_residual_ik.solver import MODES  # noqa: E402
 
 CONFIG = os.path.join(ROOT, "config", "panda.yaml")
 TABLE = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]       # fixed frame `table`: x y z qx qy qz qw
@@ -67,7 +68,7 @@ INVALID_GOAL_CONSTRAINTS, INVALID_ROBOT_STATE = -16, -17
 FRAME_TRANSFORM_FAILURE, NO_IK_SOLUTION = -21, -31
 DOCUMENTED = {SUCCESS, FAILURE, PLANNING_FAILED, TIMED_OUT, INVALID_GOAL_CONSTRAINTS,
               INVALID_ROBOT_STATE, FRAME_TRANSFORM_FAILURE, NO_IK_SOLUTION}
-MODES = ("speed", "distance", "objective")
+
 
 # the node's defaults (ros/parameters.py), which the benchmark does not change
 MAX_REQUEST_TIMEOUT = 10.0
