@@ -1,4 +1,5 @@
 import importlib
+import math
 import os
 import sys
 
@@ -71,3 +72,36 @@ def compiled_kernels():
     and no test's timeout is spent compiling on a fresh machine."""
     from ros2_residual_ik import load_robot, warmup
     warmup(load_robot(config_path("seed_7dof")))
+
+
+def rest_to_rest_time(d, v, a, j):
+    """By hand: the time-optimal rest-to-rest move of |d| under |velocity| <= v,
+    |acceleration| <= a and |jerk| <= j: the seven-phase S-curve, or one of its shorter
+    forms when a limit is not reached. (Rest to rest, a synchronised multi-joint move
+    lasts as long as its slowest joint's.)"""
+    d = abs(d)
+    if d == 0.0:
+        return 0.0
+    if v * j >= a * a:                     # a is reached on the way up to v
+        t_acc = v / a + a / j              # from rest to v
+        if d >= v * t_acc:
+            return d / v + t_acc           # with a cruise at v
+        # v is not reached: peak speed w with w^2 / a + w a / j = d, if a still is
+        w = 0.5 * (-a * a / j + math.sqrt((a * a / j) ** 2 + 4 * a * d))
+        if w >= a * a / j:
+            return 2.0 * (w / a + a / j)
+    else:                                  # v is reached before a: jerk up, then down
+        t1 = math.sqrt(v / j)
+        if d >= 2 * v * t1:
+            return d / v + 2 * t1
+    return 4.0 * (d / (2 * j)) ** (1 / 3)  # neither limit is reached
+
+
+@pytest.fixture(scope="module")
+def ros_context():
+    """An rclpy context of the test module's own, shut down after the module."""
+    rclpy = pytest.importorskip("rclpy")
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)

@@ -223,11 +223,8 @@ def test_joint_state_cache_never_takes_a_non_finite_position(messages):
 # -- 2. the node's request handling, in-process ---------------------------------------------
 
 @pytest.fixture(scope="module")
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+def context(ros_context):
+    return ros_context
 
 
 @pytest.fixture(scope="module")

@@ -7,34 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from conftest import assert_solution, config_path
+from conftest import assert_solution, config_path, rest_to_rest_time
 from ros2_residual_ik import Joint, Robot, Solver
 from ros2_residual_ik.config import read_parameter_file, robot_from_parameters
 from ros2_residual_ik.planning import PlanningError, PlanningSettings, plan_motion
-
-
-
-def rest_to_rest_time(d, v, a, j):
-    """By hand: the time-optimal rest-to-rest move of |d| under |velocity| <= v,
-    |acceleration| <= a and |jerk| <= j: the seven-phase S-curve, or one of its shorter
-    forms when a limit is not reached. (Rest to rest, a synchronised multi-joint move
-    lasts as long as its slowest joint's.)"""
-    d = abs(d)
-    if d == 0.0:
-        return 0.0
-    if v * j >= a * a:                     # a is reached on the way up to v
-        t_acc = v / a + a / j              # from rest to v
-        if d >= v * t_acc:
-            return d / v + t_acc           # with a cruise at v
-        # v is not reached: peak speed w with w^2 / a + w a / j = d, if a still is
-        w = 0.5 * (-a * a / j + math.sqrt((a * a / j) ** 2 + 4 * a * d))
-        if w >= a * a / j:
-            return 2.0 * (w / a + a / j)
-    else:                                  # v is reached before a: jerk up, then down
-        t1 = math.sqrt(v / j)
-        if d >= 2 * v * t1:
-            return d / v + 2 * t1
-    return 4.0 * (d / (2 * j)) ** (1 / 3)  # neither limit is reached
 
 
 def turntable():

@@ -3,13 +3,12 @@ FAILURE code before a robot model exists, a URDF robot arriving on robot_descrip
 PLANNING_FAILED for too many Cartesian waypoints, and trajectory.velocity_scaling /
 acceleration_scaling as the published timing. Each node runs in a namespace of its own;
 waits are for conditions, never fixed sleeps."""
-import math
 import os
 
 import numpy as np
 import pytest
 
-from conftest import ROOT, ros_import
+from conftest import ROOT, rest_to_rest_time, ros_import
 
 rclpy = ros_import("rclpy")
 ros_import("ros2_residual_ik_interfaces.srv",
@@ -28,11 +27,8 @@ URDF_CONFIG = os.path.join(ROOT, "config", "ur5_urdf.yaml")
 
 
 @pytest.fixture(scope="module")
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+def context(ros_context):
+    return ros_context
 
 
 def overrides(path, drop=()):
@@ -96,29 +92,6 @@ def test_too_many_cartesian_waypoints_is_planning_failed(ik):
         assert_good_solution(robot, res, T)
     finally:
         ik.set_params(trajectory__cartesian=False, trajectory__cartesian_max_waypoints=1000)
-
-
-def rest_to_rest_time(d, v, a, j):
-    """By hand: the time-optimal rest-to-rest move of |d| under |velocity| <= v,
-    |acceleration| <= a and |jerk| <= j: the seven-phase S-curve, or one of its shorter
-    forms when a limit is not reached. (Rest to rest, a synchronised multi-joint move
-    lasts as long as its slowest joint's.)"""
-    d = abs(d)
-    if d == 0.0:
-        return 0.0
-    if v * j >= a * a:                     # a is reached on the way up to v
-        t_acc = v / a + a / j              # from rest to v
-        if d >= v * t_acc:
-            return d / v + t_acc           # with a cruise at v
-        # v is not reached: peak speed w with w^2 / a + w a / j = d, if a still is
-        w = 0.5 * (-a * a / j + math.sqrt((a * a / j) ** 2 + 4 * a * d))
-        if w >= a * a / j:
-            return 2.0 * (w / a + a / j)
-    else:                                  # v is reached before a: jerk up, then down
-        t1 = math.sqrt(v / j)
-        if d >= 2 * v * t1:
-            return d / v + 2 * t1
-    return 4.0 * (d / (2 * j)) ** (1 / 3)  # neither limit is reached
 
 
 def replan_lead(ik):

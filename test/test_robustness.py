@@ -49,11 +49,8 @@ def overrides(**extra):
 
 
 @pytest.fixture(scope="module")
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+def context(ros_context):
+    return ros_context
 
 
 @pytest.fixture(scope="module")
