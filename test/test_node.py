@@ -773,9 +773,11 @@ def test_mock_controller_closes_the_loop(context):
     from rclpy.parameter import Parameter as P
 
     from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
-    # A lead far above any DDS delay of a loaded CI machine: this test is about the loop,
-    # the teleop benchmark measures what the default lead tolerates.
-    params = dict(read_parameter_file(CONFIG), **{"trajectory.replan_lead": 0.1})
+    # A lead far above any delivery delay of a loaded CI machine, where this process's
+    # three executors share one GIL (a message delayed past its own end is rejected, as
+    # the controller does): this test is about the loop; the teleop benchmark measures
+    # what the default lead tolerates.
+    params = dict(read_parameter_file(CONFIG), **{"trajectory.replan_lead": 0.5})
     h = Harness(context, namespace="/loop",
                 parameter_overrides=[P(k, value=v) for k, v in params.items()])
     ctl = MockJointTrajectoryController(
@@ -795,7 +797,7 @@ def test_mock_controller_closes_the_loop(context):
             send_target(h, T)
             time.sleep(0.05)
         assert wait_for(lambda: ctl.received >= 3, 10.0)
-        assert wait_for(lambda: not h.node._timeline.running(h.node._now()), 10.0)
+        assert wait_for(lambda: not h.node._timeline.running(h.node._now()), 20.0)
         time.sleep(0.1)
         history = list(ctl.history)
         A = np.array([x[3] for x in history])
