@@ -227,6 +227,15 @@ def stream_bench(client, robot, seconds, rate):
             "node_stats": stats}
 
 
+def stop_node(proc):
+    """SIGINT the node's subprocess (it shuts down cleanly on it); kill it after 10 s."""
+    proc.send_signal(2)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
 def run_robot(name, args, domain):
     config = name if name.endswith(".yaml") else os.path.join(ROOT, "config", f"{name}.yaml")
     robot = load_robot(config)
@@ -257,11 +266,7 @@ def run_robot(name, args, domain):
         return out
     finally:
         client.close()
-        proc.send_signal(2)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_node(proc)
         log.close()
 
 

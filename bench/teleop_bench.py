@@ -52,6 +52,9 @@ from ros2_residual_ik.ros.conversions import pose_stamped_from_matrix  # noqa: E
 from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController  # noqa: E402
 from ros2_residual_ik_interfaces.srv import SolveIK  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from node_bench import stop_node  # noqa: E402  (bench/ is a tool folder, not a package)
+
 RADIUS, TURN_HZ = 0.05, 0.25
 
 
@@ -277,11 +280,7 @@ def run_robot(name, args, domain):
         return out
     finally:
         bench.close()
-        proc.send_signal(2)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_node(proc)
         log.close()
 
 
