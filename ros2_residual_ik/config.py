@@ -75,10 +75,13 @@ def read_parameter_file(path):
     return flatten(node["ros__parameters"])
 
 
-def _array(params, key, n, default=None):
+def _array(params, key, n, default=None, scalar_ok=False):
     value = params.get(key, default)
     if value is None:
         raise ConfigError("is required", key)
+    if scalar_ok and n is not None and isinstance(value, (int, float)) \
+            and not isinstance(value, bool):
+        value = [value] * n
     if not isinstance(value, (list, tuple)):
         raise ConfigError(f"must be a list, got {value!r}", key)
     try:
@@ -87,9 +90,91 @@ def _array(params, key, n, default=None):
         raise ConfigError(f"must hold numbers only, got {value!r}", key) from exc
     if n is not None and arr.shape != (n,):
         raise ConfigError(f"has {arr.size} entries but there are {n} joints", key)
-    if not np.all(np.isfinite(arr)):
+    if not np.all(np.isfinite(arr) | (key == "max_jerk")) or np.any(np.isnan(arr)):
         raise ConfigError("contains NaN or inf", key)
     return arr
+
+
+#: Robot-file arrays and the Joint attributes they set.
+LIMIT_ARRAYS = (("lower_limits", "lower"), ("upper_limits", "upper"),
+                ("max_velocity", "max_velocity"), ("max_acceleration", "max_acceleration"),
+                ("max_jerk", "max_jerk"))
+
+#: MoveIt joint_limits.yaml: (has_* flag, value key(s), Joint attribute(s)).
+_MOVEIT_LIMITS = (("has_position_limits", ("min_position", "max_position"), ("lower", "upper")),
+                  ("has_velocity_limits", ("max_velocity",), ("max_velocity",)),
+                  ("has_acceleration_limits", ("max_acceleration",), ("max_acceleration",)),
+                  ("has_jerk_limits", ("max_jerk",), ("max_jerk",)))
+
+
+def read_joint_limits(path) -> dict:
+    """A MoveIt ``joint_limits.yaml``: {joint name: {Joint attribute: value}}.
+
+    Per joint, ``has_velocity_limits`` + ``max_velocity``, ``has_acceleration_limits`` +
+    ``max_acceleration``, ``has_jerk_limits`` + ``max_jerk`` and ``has_position_limits`` +
+    ``min_position``/``max_position`` are read; a value counts only when its ``has_*`` flag
+    is true, as in MoveIt. A velocity, acceleration or jerk limit that is not positive is
+    ignored with a warning (IK does not need it). Other keys (effort, the default scaling
+    factors of MoveIt's planning pipeline) are not used. The map may sit at the top level
+    or under ``robot_description_planning:``.
+    """
+    import warnings
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = yaml.safe_load(f)
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}", "joint_limits_path") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path} is not valid YAML: {exc}", "joint_limits_path") from exc
+    if isinstance(doc, dict) and "joint_limits" not in doc \
+            and isinstance(doc.get("robot_description_planning"), dict):
+        doc = doc["robot_description_planning"]
+    table = doc.get("joint_limits") if isinstance(doc, dict) else None
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path} has no 'joint_limits:' map (MoveIt's joint_limits.yaml "
+                          "format: joint_limits: {joint: {has_velocity_limits: true, "
+                          "max_velocity: ...}})", "joint_limits_path")
+    out = {}
+    for name, entry in table.items():
+        where = f"joint_limits_path: joint_limits.{name}"
+        if not isinstance(entry, dict):
+            raise ConfigError(f"must be a map of has_*/max_* keys, got {entry!r}", where)
+        values = {}
+        for flag, keys, attrs in _MOVEIT_LIMITS:
+            has = entry.get(flag, False)
+            if not isinstance(has, bool):
+                raise ConfigError(f"{flag} must be true or false, got {has!r}", where)
+            if not has:
+                continue
+            got = []
+            for key in keys:
+                v = entry.get(key)
+                if isinstance(v, bool) or not isinstance(v, (int, float)) \
+                        or not np.isfinite(v):
+                    raise ConfigError(f"{flag} is true but {key} is {v!r}; give a finite "
+                                      "number", where)
+                got.append(float(v))
+            if flag == "has_position_limits":
+                if got[0] > got[1]:
+                    raise ConfigError(f"min_position {got[0]} > max_position {got[1]}",
+                                      where)
+            elif got[0] <= 0:
+                warnings.warn(f"{path}: joint {name!r} has {keys[0]} {got[0]:g} with {flag} "
+                              "true; ignored (not a usable limit)", stacklevel=2)
+                continue
+            values.update(zip(attrs, got))
+        out[str(name)] = values
+    return out
+
+
+def apply_joint_limits(joints, limits, skip=()):
+    """Set each joint's limits from ``read_joint_limits``' map (joints it does not name are
+    left as they are; position limits do not apply to continuous joints)."""
+    for j in joints:
+        for attr, value in limits.get(j.name, {}).items():
+            if attr in skip or (attr in ("lower", "upper") and j.type == "continuous"):
+                continue
+            setattr(j, attr, value)
 
 
 def _transform(params, prefix):
@@ -116,8 +201,17 @@ def robot_from_parameters(params, base_dir="."):
     tip_frame = str(params.get("tip_frame", "tool0"))
     name = str(params.get("robot_name", "robot"))
 
+    soft_limits = params.get("soft_limits", True)
+    if not isinstance(soft_limits, bool):
+        raise ConfigError(f"must be true or false, got {soft_limits!r}", "soft_limits")
+    joint_limits = None
+    if params.get("joint_limits_path"):
+        jl_path = str(params["joint_limits_path"])
+        jl_path = jl_path if os.path.isabs(jl_path) else os.path.join(base_dir, jl_path)
+        joint_limits = read_joint_limits(jl_path)
+
     if kind == "urdf":
-        from .urdf import parse_urdf
+        from .urdf import complete, read_chain
         text = params.get("robot_description") or ""
         if not text:
             path = params.get("urdf_path")
@@ -130,20 +224,23 @@ def robot_from_parameters(params, base_dir="."):
                     text = f.read()
             except OSError as exc:
                 raise ConfigError(f"cannot read {path}: {exc.strerror}", "urdf_path") from exc
-        joints, tip = parse_urdf(text, base_frame, tip_frame)
+        chain = read_chain(text, base_frame, tip_frame, soft_limits=soft_limits)
+        joints, tip = chain.joints, chain.tip
         n = len(joints)
         names = params.get("joint_names")
         if names is not None and list(names) != [j.name for j in joints]:
             raise ConfigError(f"{list(names)} differ from the URDF chain "
                               f"{[j.name for j in joints]}", "joint_names")
-        # Arrays given in the file override the URDF's values.
-        for key, attr in (("lower_limits", "lower"), ("upper_limits", "upper"),
-                          ("max_velocity", "max_velocity"),
-                          ("max_acceleration", "max_acceleration")):
+        # MoveIt's joint_limits.yaml overrides the URDF; arrays in the robot file override
+        # both (a single number sets every joint).
+        if joint_limits is not None:
+            apply_joint_limits(joints, joint_limits)
+        for key, attr in LIMIT_ARRAYS:
             if key in params:
-                values = _array(params, key, n)
+                values = _array(params, key, n, scalar_ok=key.startswith("max_"))
                 for j, v in zip(joints, values):
                     setattr(j, attr, float(v))
+        complete(chain)
         offsets = _array(params, "joint_offsets", n, [0.0] * n)
         for j, off in zip(joints, offsets):
             if off:
@@ -168,6 +265,13 @@ def robot_from_parameters(params, base_dir="."):
         acc = _array(params, "max_acceleration", n)
         joints = [Joint(str(names[i]), str(types[i]), origins[i], np.array([0.0, 0.0, 1.0]),
                         lower[i], upper[i], vel[i], acc[i]) for i in range(n)]
+        # The arrays are the DH model itself; a joint_limits.yaml adds what they lack.
+        if joint_limits is not None:
+            given = {attr for key, attr in LIMIT_ARRAYS if key in params}
+            apply_joint_limits(joints, joint_limits, skip=given)
+        if "max_jerk" in params:
+            for j, v in zip(joints, _array(params, "max_jerk", n, scalar_ok=True)):
+                j.max_jerk = float(v)
     if joints:
         joints[0].origin = _transform(params, "base") @ joints[0].origin
     tip = tip @ _transform(params, "tool")

@@ -73,6 +73,7 @@ class Joint:
     upper: float = np.pi
     max_velocity: float = 1.0
     max_acceleration: float = 1.0
+    max_jerk: float = np.inf          # inf: no jerk limit known
 
 
 class Robot:
@@ -104,6 +105,9 @@ class Robot:
         self.upper = np.empty(n)
         self.max_velocity = np.empty(n)
         self.max_acceleration = np.empty(n)
+        #: Jerk limit per joint [rad/s^3 or m/s^3], inf where none is known (a MoveIt
+        #: joint_limits.yaml or the robot file's max_jerk gives them); for motion timing.
+        self.max_jerk = np.empty(n)
         for i, j in enumerate(joints):
             if j.type not in JOINT_TYPES:
                 raise ConfigError(f"joint {j.name!r} has type {j.type!r}; expected one of "
@@ -124,12 +128,18 @@ class Robot:
             if lo > hi:
                 raise ConfigError(f"joint {j.name!r}: lower limit {lo} > upper limit {hi}",
                                   "lower_limits")
-            if not (j.max_velocity > 0 and j.max_acceleration > 0):
-                raise ConfigError(f"joint {j.name!r}: max velocity and acceleration must be "
-                                  "positive", "max_velocity")
+            for key, value in (("max_velocity", j.max_velocity),
+                               ("max_acceleration", j.max_acceleration)):
+                if not (np.isfinite(value) and value > 0):
+                    raise ConfigError(f"joint {j.name!r}: {key} must be a finite positive "
+                                      f"number, got {value!r}", key)
+            if not j.max_jerk > 0:  # inf allowed: no jerk limit
+                raise ConfigError(f"joint {j.name!r}: max_jerk must be positive (or inf "
+                                  f"for none), got {j.max_jerk!r}", "max_jerk")
             self.lower[i], self.upper[i] = lo, hi
             self.max_velocity[i] = j.max_velocity
             self.max_acceleration[i] = j.max_acceleration
+            self.max_jerk[i] = j.max_jerk
         self.tip = np.eye(4) if tip is None else np.asarray(tip, dtype=float)
         if self.tip.shape != (4, 4) or not np.all(np.isfinite(self.tip)):
             raise ConfigError("the tip transform must be a finite 4x4 matrix", "tip")
