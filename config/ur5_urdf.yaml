@@ -18,8 +18,6 @@ residual_ik:
     solver:
       tolerance: 1.0e-5
       timeout: 0.005
-      # The paper's eq. 7 residual (the solver's default) saturates beyond 90 deg of
-      # orientation error; the rotation vector does not, and converges in fewer iterations
-      # from random seeds (bench/README.md). residual: xyz restores eq. 7.
-      residual: rotvec
+      # residual: the solver's default, rotvec, is what the benchmark measures best;
+      # residual: xyz is the paper's eq. 7 (README, Options).
       limit_strategy: shrink

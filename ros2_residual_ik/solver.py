@@ -52,12 +52,15 @@ class IKResult:
 @dataclass(frozen=True)
 class Settings:
     """Solver settings. The defaults are the paper's where it gives them (epsilon = 1e-10 on
-    G at the default tolerance, DSTEP, DMAX); beta and xi are not printed in the paper."""
+    G at the default tolerance, DSTEP, DMAX); beta and xi are not printed in the paper. The
+    residual is the one the benchmark measures best, the rotation vector; the paper's eq. 7
+    is ``residual="xyz"`` (``paper.PAPER_SETTINGS`` pins it)."""
 
     tolerance: float = 1e-5           # position [m] and orientation [rad] error bound
     timeout: float = 0.005            # wall-clock budget [s], restarts included
     epsilon: Optional[float] = None   # eq. 41 threshold on G; None: tolerance^2
-    residual: str = "xyz"             # eq. 7 | euler (eq. 5) | ypr (eq. 6) | rotvec
+    residual: str = "rotvec"          # rotvec (best measured) | xyz (eq. 7) | euler (eq. 5)
+    #                                   | ypr (eq. 6)
     jacobian: str = "analytic"        # Appendix I | numeric | broyden (eqs. 12-14)
     jacobian_refresh: int = 10        # Broyden: recompute the true Jacobian every m iterations
     step_rule: str = "trust_region"   # Steps 3-6 | line_search (27-30) | levenberg_marquardt
