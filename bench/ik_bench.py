@@ -1,18 +1,31 @@
-"""IK benchmark on TRAC-IK's protocol, with optional peers in the same run.
+"""IK benchmark on TRAC-IK's protocol, extended to what users meet, with the peers in the
+same run.
 
-Protocol (Beeson & Ames, TRAC-IK, 2015): for each robot, N joint vectors are drawn uniform
-within the joint limits from a fixed RNG seed; the target is FK(q); every solver starts
-from the middle of the limits (``robot.mid``). A sample succeeds when
+Robots: real URDFs as users bring them, from the PyPI packages example-robot-data and
+rtb-data (``real_urdfs.ARMS``), loaded through ``load_robot(urdf, base_link, tip_link)``
+with the solver's defaults; a shipped robot file (``config/<name>.yaml``) or any path works
+too. For each robot, N joint vectors are drawn uniform within the joint limits from a fixed
+RNG seed; the target is FK(q). Every target is solved from three kinds of seed:
+
+* ``mid``: the middle of the limits (``robot.mid``), TRAC-IK's protocol;
+* ``random``: uniform within the limits, a fresh one per target;
+* ``near``: the solution perturbed by up to 0.1 (rad or m) per joint, clipped to the
+  limits, as in tracking.
+
+A sample succeeds when
 
 * the solve's wall time, measured here with ``time.perf_counter`` around the call, is
   within the budget (5 ms by default): a slower answer is a failure, and
-* an independent FK check of the returned joints (``robot.fk``, never the solver's own
-  numbers) gives position error <= 1e-5 m and orientation error <= 1e-5 rad, and
+* an independent FK check of the returned joints (``ros2_residual_ik.oracle``, never the
+  solver's own numbers) gives position error <= 1e-5 m and orientation error <= 1e-5 rad,
+  and
 * the joints lie within the limits of every limited joint (violations are also counted).
 
 Peers, when installed (they are optional bench extras): TRAC-IK through the ``pytracik``
 wheel, and the Robotics Toolbox's C++ ``ik_LM``. Both get the same kinematics through the
-URDF of ``ros2_residual_ik.urdf.robot_to_urdf``, checked against our FK before use. The
+URDF of ``ros2_residual_ik.urdf.robot_to_urdf``, checked against our FK before use, and the
+same tolerance: RTB's tol bounds E = 1/2 e^T e, so tol = 1/2 (1e-5)^2; TRAC-IK bounds each
+twist component by eps, so eps = 1e-5/sqrt(3) makes its test imply the 1e-5 norm. The
 solvers run interleaved sample by sample (the order rotates), so that the machine's noise
 falls on all of them alike.
 
@@ -45,7 +58,12 @@ from ros2_residual_ik.oracle import check_solution, pose_errors  # noqa: E402
 from ros2_residual_ik.transforms import matrix_to_quaternion  # noqa: E402
 from ros2_residual_ik.urdf import robot_to_urdf  # noqa: E402
 
-DEFAULT_ROBOTS = ("panda", "iiwa14", "ur5", "puma560", "seed_7dof")
+#: Real URDFs (names from real_urdfs.ARMS): the four the issue measured, two with
+#: continuous joints, a 7-joint arm on a mobile base, an industrial 6R and a 5-joint arm.
+DEFAULT_ROBOTS = ("panda", "ur5", "iiwa14", "puma560", "kinova", "pr2_left", "xarm7",
+                  "tiago", "kr16", "so101")
+SEED_KINDS = ("mid", "random", "near")
+NEAR = 0.1               # "near" seeds: the solution perturbed by up to this per joint
 DEFAULT_N = 2000
 QUICK_N = 200
 DEFAULT_SEED = 42
@@ -56,6 +74,48 @@ DEFAULT_WARMUP = 20
 PEERS = ("trac_ik", "rtb_ik_lm")
 OURS = "residual_ik"
 FK_AGREEMENT = 1e-9  # a peer's FK must match ours to this (m and rad) before it is used
+#: The peers' tolerances that match ours: RTB's E = 1/2 e^T e <= tol, TRAC-IK's per-twist-
+#: component bound eps (sqrt(3) eps bounds the norm).
+RTB_TOL = 0.5 * POSITION_TOLERANCE ** 2
+TRACIK_EPS = POSITION_TOLERANCE / np.sqrt(3.0)
+
+
+def resolve_robot(name):
+    """A robot by name: an arm URDF of real_urdfs.ARMS through load_robot (the URDF
+    warnings are returned, not printed), else a robot file (config/<name>.yaml or a path).
+    Returns (robot, where it came from, warnings)."""
+    import warnings
+
+    from real_urdfs import ARMS_BY_NAME, urdf_path
+    arm = ARMS_BY_NAME.get(name)
+    if arm is None or name.startswith("config:"):
+        path = find_robot_config(name.split(":", 1)[-1])
+        return load_robot(path), str(path), []
+    path = urdf_path(arm)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = load_robot(path, base_link=arm.base_link, tip_link=arm.tip_link)
+    robot.name = arm.name
+    return robot, f"{arm.package}: {arm.file} ({arm.base_link} -> {arm.tip_link})", \
+        [str(w.message) for w in caught]
+
+
+def sample_seeds(robot, qs, kind, seed):
+    """One seed per target: ``mid``, ``random`` (uniform in the limits) or ``near`` (the
+    target's joints moved by up to NEAR per joint, clipped to the limits)."""
+    n = len(qs)
+    if kind == "mid":
+        return np.tile(robot.mid, (n, 1))
+    rng = np.random.default_rng([int(seed), zlib.crc32(robot.name.encode()),
+                                 SEED_KINDS.index(kind)])
+    if kind == "random":
+        return np.array([robot.random_q(rng) for _ in range(n)]).reshape(n, robot.n)
+    if kind == "near":
+        near = qs + rng.uniform(-NEAR, NEAR, size=qs.shape)
+        lo = np.where(robot.limited, robot.lower, -np.inf)
+        hi = np.where(robot.limited, robot.upper, np.inf)
+        return np.array([robot.wrap(x) for x in np.clip(near, lo, hi)]).reshape(qs.shape)
+    raise ValueError(f"unknown seed kind {kind!r}; expected one of {SEED_KINDS}")
 
 
 def sample_problems(robot, n, seed):
@@ -98,7 +158,7 @@ class TracIKAdapter:
     independent check here applies the benchmark's norms to them like to any other."""
     name = "trac_ik"
 
-    def __init__(self, robot, urdf, budget, eps=POSITION_TOLERANCE):
+    def __init__(self, robot, urdf, budget, eps=TRACIK_EPS):
         import pytracik  # noqa: F401  (optional bench extra)
         self._pt = pytracik
         self.robot = robot
@@ -133,7 +193,7 @@ class RTBAdapter:
     timeout: ilimit iterations per search, slimit searches (random restarts)."""
     name = "rtb_ik_lm"
 
-    def __init__(self, robot, urdf, budget, tol=5e-11, ilimit=30, slimit=100):
+    def __init__(self, robot, urdf, budget, tol=RTB_TOL, ilimit=30, slimit=100):
         import roboticstoolbox as rtb  # optional bench extra
         from roboticstoolbox.models.URDF.URDFRobot import URDF_file
         self.robot = robot
@@ -187,7 +247,7 @@ def fk_agreement(robot, peer, n=50, seed=7):
     return tuple(worst)
 
 
-def make_peers(robot, names, budget, log, tracik_eps=POSITION_TOLERANCE):
+def make_peers(robot, names, budget, log, tracik_eps=TRACIK_EPS):
     """The peers that can run on this robot, each checked for FK agreement, and a dict of
     the reasons the others were skipped."""
     peers, skipped = [], {}
@@ -315,15 +375,40 @@ def success_vs_budget(times, successes_ignoring_time, budgets):
     return [float(np.mean(ok & (t <= b))) if len(t) else float("nan") for b in budgets]
 
 
+def _solver_entry(s, rec, budget):
+    entry = {"description": s.description, **summarize(rec, budget),
+             "samples": {
+                 "time": [r["time"] for r in rec],
+                 "success": [r["success"] for r in rec],
+                 "success_ignoring_time": [r["accurate"] and not r["limit_violation"]
+                                           for r in rec],
+                 "position_error": [r["position_error"] for r in rec],
+                 "orientation_error": [r["orientation_error"] for r in rec],
+                 "iterations": [r["iterations"] for r in rec],
+                 "restarts": [r["restarts"] for r in rec],
+                 "outcome": [r["outcome"] for r in rec]}}
+    if hasattr(s, "fk_agreement"):
+        entry["fk_agreement"] = {"position": s.fk_agreement[0],
+                                 "orientation": s.fk_agreement[1]}
+    return entry
+
+
+def _comparison(o, e):
+    def ratio(a, b):
+        return a / b if b > 0 else float("nan")
+    return {"median_time_ratio": ratio(o["median_time"], e["median_time"]),
+            "p99_time_ratio": ratio(o["p99_time"], e["p99_time"]),
+            "mean_time_ratio": ratio(o["mean_time"], e["mean_time"]),
+            "success_rate_difference": o["success_rate"] - e["success_rate"]}
+
+
 def run_robot(robot, n, seed, budget, peer_names, warmup, log, options=None,
-              tracik_eps=POSITION_TOLERANCE):
+              tracik_eps=TRACIK_EPS, seed_kinds=SEED_KINDS):
     skipped = {}
     solvers = [OursAdapter(robot, budget, options=options)]
     peers, skipped_peers = make_peers(robot, peer_names, budget, log, tracik_eps)
     skipped.update(skipped_peers)
     solvers += peers
-    if not solvers:
-        raise RuntimeError(f"no solver to run on {robot.name}: {skipped}")
     # Warm-up (numba compiles on the first calls): untimed targets from another stream.
     if warmup:
         wq, wt = sample_problems(robot, warmup, seed + 1_000_003)
@@ -334,71 +419,66 @@ def run_robot(robot, n, seed, budget, peer_names, warmup, log, options=None,
                 except Exception:
                     pass
     qs, targets = sample_problems(robot, n, seed)
-    records = {s.name: [] for s in solvers}
+    seeds = {kind: sample_seeds(robot, qs, kind, seed) for kind in seed_kinds}
+    records = {kind: {s.name: [] for s in solvers} for kind in seed_kinds}
     step = max(1, n // 10)
     t_start = time.perf_counter()
+    turn = 0
     for i in range(n):
-        k = i % len(solvers)
-        for s in solvers[k:] + solvers[:k]:  # rotate the order: no solver always first
-            records[s.name].append(_record(s, robot, targets[i], robot.mid.copy(), budget))
+        for kind in seed_kinds:
+            k = turn % len(solvers)
+            turn += 1
+            for s in solvers[k:] + solvers[:k]:  # rotate the order: no solver always first
+                records[kind][s.name].append(
+                    _record(s, robot, targets[i], seeds[kind][i].copy(), budget))
         if (i + 1) % step == 0 or i + 1 == n:
             parts = []
-            for s in solvers:
-                rec = records[s.name]
+            for kind in seed_kinds:
+                rec = records[kind][OURS]
                 rate = 100.0 * sum(r["success"] for r in rec) / len(rec)
                 med = 1e3 * float(np.median([r["time"] for r in rec]))
-                parts.append(f"{s.name} {rate:.1f}% med {med:.3f} ms")
+                parts.append(f"{kind} {rate:.1f}% med {med:.3f} ms")
             log(f"[{robot.name}] {i + 1}/{n} ({100 * (i + 1) // n}%) "
-                f"{time.perf_counter() - t_start:.1f} s: " + "; ".join(parts))
+                f"{time.perf_counter() - t_start:.1f} s, ours: " + "; ".join(parts))
     out = {"n_joints": robot.n, "joint_names": robot.joint_names,
+           "joint_types": robot.joint_types,
            "base_frame": robot.base_frame, "tip_frame": robot.tip_frame,
-           "config": str(robot.source), "solvers": {}, "skipped_peers": skipped,
-           "comparison": {}}
-    for s in solvers:
-        rec = records[s.name]
-        entry = {"description": s.description, **summarize(rec, budget),
-                 "samples": {
-                     "time": [r["time"] for r in rec],
-                     "success": [r["success"] for r in rec],
-                     "success_ignoring_time": [r["accurate"] and not r["limit_violation"]
-                                               for r in rec],
-                     "position_error": [r["position_error"] for r in rec],
-                     "orientation_error": [r["orientation_error"] for r in rec],
-                     "outcome": [r["outcome"] for r in rec]}}
-        if hasattr(s, "fk_agreement"):
-            entry["fk_agreement"] = {"position": s.fk_agreement[0],
-                                     "orientation": s.fk_agreement[1]}
-        out["solvers"][s.name] = entry
-    o = out["solvers"].get(OURS)
-    for p in peers if o is not None else []:
-        e = out["solvers"][p.name]
-        out["comparison"][p.name] = {
-            "median_time_ratio": o["median_time"] / e["median_time"]
-            if e["median_time"] > 0 else float("nan"),
-            "mean_time_ratio": o["mean_time"] / e["mean_time"]
-            if e["mean_time"] > 0 else float("nan"),
-            "success_rate_difference": o["success_rate"] - e["success_rate"]}
+           "config": str(robot.source), "skipped_peers": skipped, "seeds": {}}
+    for kind in seed_kinds:
+        entry = {"solvers": {s.name: _solver_entry(s, records[kind][s.name], budget)
+                             for s in solvers}, "comparison": {}}
+        o = entry["solvers"][OURS]
+        for p in peers:
+            entry["comparison"][p.name] = _comparison(o, entry["solvers"][p.name])
+        out["seeds"][kind] = entry
     return out
 
 
 def run_benchmark(robots=DEFAULT_ROBOTS, n=DEFAULT_N, seed=DEFAULT_SEED,
                   budget=DEFAULT_BUDGET, peers=PEERS, warmup=DEFAULT_WARMUP,
                   out_dir=None, plot=True, log=None, options=None, command=None,
-                  tracik_eps=POSITION_TOLERANCE):
+                  tracik_eps=TRACIK_EPS, seed_kinds=SEED_KINDS):
     """Run the benchmark; returns the results dict and, with out_dir, writes
     results.json, results.md and (matplotlib permitting) success_vs_budget.png there."""
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     results = {"meta": _meta(n, seed, budget, warmup, peers, options, command),
                "robots": {}}
     results["meta"]["tracik_eps"] = tracik_eps
+    results["meta"]["rtb_tol"] = RTB_TOL
+    results["meta"]["seed_kinds"] = list(seed_kinds)
+    results["meta"]["near"] = NEAR
     results["meta"]["load_average_start"] = _loadavg()
     for name in robots:
-        path = find_robot_config(name)
-        robot = load_robot(path)
-        log(f"[{robot.name}] {robot.n} joints from {path}; N={n}, seed={seed}, "
-            f"budget {budget * 1e3:g} ms, warm-up {warmup}")
-        results["robots"][robot.name] = run_robot(robot, n, seed, budget, list(peers),
-                                                  warmup, log, options, tracik_eps)
+        robot, where, load_warnings = resolve_robot(name)
+        log(f"[{robot.name}] {robot.n} joints from {where}; N={n}, seed={seed}, "
+            f"budget {budget * 1e3:g} ms, warm-up {warmup}, seeds {','.join(seed_kinds)}")
+        for w in load_warnings:
+            log(f"[{robot.name}] load_robot warned: {w}")
+        entry = run_robot(robot, n, seed, budget, list(peers), warmup, log, options,
+                          tracik_eps, seed_kinds)
+        entry["source"] = where
+        entry["load_warnings"] = load_warnings
+        results["robots"][robot.name] = entry
     results["meta"]["load_average_end"] = _loadavg()
     if out_dir is not None:
         out_dir = Path(out_dir)
@@ -446,9 +526,10 @@ def _meta(n, seed, budget, warmup, peers, options, command):
     import scipy
     return {
         "git": _git_state(),
-        "protocol": "TRAC-IK: uniform random q within limits, target FK(q), seed = middle "
-                    "of limits; success = independent FK check pos <= 1e-5 m and "
-                    "orientation <= 1e-5 rad, within limits, wall time <= budget",
+        "protocol": "uniform random q within limits, target FK(q); seeds mid (TRAC-IK's), "
+                    "random, near (solution + U(-0.1, 0.1) per joint); success = "
+                    "independent FK check pos <= 1e-5 m and orientation <= 1e-5 rad, "
+                    "within limits, wall time <= budget",
         "n": n, "rng_seed": seed, "budget": budget, "warmup": warmup,
         "position_tolerance": POSITION_TOLERANCE,
         "orientation_tolerance": ORIENTATION_TOLERANCE,
@@ -492,74 +573,100 @@ def _sci(x):
     return "–" if x is None else f"{x:.3g}"
 
 
+#: The issue's targets, checked in the ratio table: median ours/peer, p99 ours/RTB.
+TARGETS = {"success": 0.999, "median_vs_rtb": 0.6, "median_vs_trac_ik": 0.3,
+           "p99_vs_rtb": 1.0}
+
+
 def markdown_table(results):
     m = results["meta"]
-    lines = [f"IK benchmark: N = {m['n']} per robot, RNG seed {m['rng_seed']}, budget "
-             f"{m['budget'] * 1e3:g} ms, tolerance {m['position_tolerance']:g} m / "
-             f"{m['orientation_tolerance']:g} rad (independent FK), seed = middle of "
-             f"limits, warm-up {m['warmup']} solves per solver excluded from timing. "
-             f"{m['date']}, {m['host']['cpus']} CPUs" + _git_note(m) + _load_note(m)
-             + ".", "",
-             "| robot | solver | success % | own claim % | median ms | mean ms | p99 ms | "
+    kinds = m.get("seed_kinds", SEED_KINDS)
+    lines = [f"IK benchmark: N = {m['n']} targets per robot and seed kind ({', '.join(kinds)}),"
+             f" RNG seed {m['rng_seed']}, budget {m['budget'] * 1e3:g} ms, tolerance "
+             f"{m['position_tolerance']:g} m / {m['orientation_tolerance']:g} rad "
+             f"(independent FK); RTB tol {m.get('rtb_tol', RTB_TOL):.3g}, TRAC-IK eps "
+             f"{m.get('tracik_eps', TRACIK_EPS):.3g}; warm-up {m['warmup']} solves per solver "
+             f"excluded. {m['date']}, {m['host']['cpus']} CPUs" + _git_note(m)
+             + _load_note(m) + ".", "",
+             "| robot | seed | solver | success % | median ms | p99 ms | mean ms | "
              "mean iter | mean restarts | limit viol. | failures |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for rname, r in results["robots"].items():
-        for sname, s in r["solvers"].items():
-            fails = ", ".join(f"{k} {v}" for k, v in sorted(s["outcomes"].items(),
-                                                             key=lambda kv: -kv[1])
-                              if k != "success") or "–"
-            lines.append(
-                f"| {rname} ({r['n_joints']}) | {sname} | {100 * s['success_rate']:.2f} | "
-                f"{100 * s['claimed_success_rate']:.2f} | "
-                f"{_fmt(s['median_time'], 1e3)} | {_fmt(s['mean_time'], 1e3)} | "
-                f"{_fmt(s['p99_time'], 1e3)} | {_fmt(s['mean_iterations'], 1, 1)} | "
-                f"{_fmt(s['mean_restarts'], 1, 2)} | {s['limit_violations']} | {fails} |")
-    comp = [(rname, p, c) for rname, r in results["robots"].items()
-            for p, c in r["comparison"].items()]
-    if comp:
-        lines += ["", "| robot | peer | median time ours/peer | mean time ours/peer | "
-                  "success ours − peer (pp) |", "|---|---|---:|---:|---:|"]
-        for rname, p, c in comp:
-            lines.append(f"| {rname} | {p} | {_fmt(c['median_time_ratio'], 1, 2)} | "
-                         f"{_fmt(c['mean_time_ratio'], 1, 2)} | "
-                         f"{100 * c['success_rate_difference']:+.2f} |")
+        for kind, e in r["seeds"].items():
+            for sname, s in e["solvers"].items():
+                fails = ", ".join(f"{k} {v}" for k, v in sorted(s["outcomes"].items(),
+                                                                 key=lambda kv: -kv[1])
+                                  if k != "success") or "–"
+                bold = "**" if sname == OURS else ""
+                lines.append(
+                    f"| {rname} ({r['n_joints']}) | {kind} | {bold}{sname}{bold} | "
+                    f"{100 * s['success_rate']:.2f} | {_fmt(s['median_time'], 1e3)} | "
+                    f"{_fmt(s['p99_time'], 1e3)} | {_fmt(s['mean_time'], 1e3)} | "
+                    f"{_fmt(s['mean_iterations'], 1, 1)} | {_fmt(s['mean_restarts'], 1, 2)} | "
+                    f"{s['limit_violations']} | {fails} |")
+    rows = [(rname, kind, e) for rname, r in results["robots"].items()
+            for kind, e in r["seeds"].items() if e["comparison"]]
+    if rows:
+        t = TARGETS
+        lines += ["", "Same-run ratios ours/peer (targets: median <= "
+                  f"{t['median_vs_rtb']}x RTB and <= {t['median_vs_trac_ik']}x TRAC-IK, p99 <= "
+                  f"{t['p99_vs_rtb']}x RTB, success >= {100 * t['success']:g} %; * = met):", "",
+                  "| robot | seed | median / RTB | median / TRAC-IK | p99 / RTB | "
+                  "success ours % |", "|---|---|---:|---:|---:|---:|"]
+        for rname, kind, e in rows:
+            c = e["comparison"]
+            ok = e["solvers"][OURS]["success_rate"]
+
+            def cell(peer, key, limit):
+                if peer not in c:
+                    return "–"
+                v = c[peer][key]
+                return f"{v:.2f}" + ("*" if v <= limit else "")
+            lines.append(f"| {rname} | {kind} | "
+                         f"{cell('rtb_ik_lm', 'median_time_ratio', t['median_vs_rtb'])} | "
+                         f"{cell('trac_ik', 'median_time_ratio', t['median_vs_trac_ik'])} | "
+                         f"{cell('rtb_ik_lm', 'p99_time_ratio', t['p99_vs_rtb'])} | "
+                         f"{100 * ok:.2f}{'*' if ok >= t['success'] else ''} |")
     notes = []
     for rname, r in results["robots"].items():
-        for sname, s in r["solvers"].items():
-            if s["limit_violations"]:
-                notes.append(f"- {rname} {sname}: {s['limit_violations']} limit violations, "
-                             f"at most {s['max_limit_excess']:.3g} outside a limit")
-            bad = s["inaccurate_claims"]
-            if bad["count"]:
-                notes.append(f"- {rname} {sname}: {bad['count']} answers reported as "
-                             "solutions failed the independent check (worst "
-                             f"{_sci(bad['max_position_error'])} m, "
-                             f"{_sci(bad['max_orientation_error'])} rad)")
+        for kind, e in r["seeds"].items():
+            for sname, s in e["solvers"].items():
+                if s["limit_violations"]:
+                    notes.append(f"- {rname} {kind} {sname}: {s['limit_violations']} limit "
+                                 f"violations, at most {s['max_limit_excess']:.3g} outside")
+                bad = s["inaccurate_claims"]
+                if bad["count"]:
+                    notes.append(f"- {rname} {kind} {sname}: {bad['count']} answers reported "
+                                 "as solutions failed the independent check (worst "
+                                 f"{_sci(bad['max_position_error'])} m, "
+                                 f"{_sci(bad['max_orientation_error'])} rad)")
     if notes:
         lines += [""] + notes
     skipped = [(rname, p, why) for rname, r in results["robots"].items()
                for p, why in r["skipped_peers"].items()]
     if skipped:
         lines += [""] + [f"- {rname}: {p} skipped: {why}" for rname, p, why in skipped]
+    lines += ["", "Robots: " + "; ".join(f"{rname}: {r.get('source', r['config'])}"
+                                         for rname, r in results["robots"].items())]
     lines += ["", "success %: independent FK check, within limits and within the budget. "
-              "own claim %: the solver said it found a solution (its own tolerance, any "
-              "time). Times are wall time of every sample, failures included."]
+              "Times are wall time of every sample, failures included."]
     lines += ["", "Solvers: " + "; ".join(sorted({f"{k}: {s['description']}"
                                                   for r in results["robots"].values()
-                                                  for k, s in r["solvers"].items()}))]
+                                                  for e in r["seeds"].values()
+                                                  for k, s in e["solvers"].items()}))]
     return "\n".join(lines) + "\n"
 
 
 def plot_success_vs_budget(results, path, log=print):
-    """Success rate against time budget per robot (one panel each), from the recorded
-    per-sample times. Returns the path, or None when matplotlib is missing."""
+    """Success rate against time budget per robot (one panel each; a line per solver and
+    seed kind), from the recorded per-sample times. Returns the path, or None when
+    matplotlib is missing."""
     try:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        log("plot skipped: matplotlib is not installed (pip install matplotlib, or "
-            "pip install -e .[bench])")
+        log("plot skipped: matplotlib is not installed (pip install matplotlib)")
         return None
     budget = results["meta"]["budget"]
     budgets = np.geomspace(2e-5, budget, 120)
@@ -567,18 +674,21 @@ def plot_success_vs_budget(results, path, log=print):
     cols = min(3, len(names)) or 1
     rows = (len(names) + cols - 1) // cols or 1
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    styles = {"mid": "-", "random": "--", "near": ":"}
     for ax, rname in zip(axes.flat, names):
-        for sname, s in results["robots"][rname]["solvers"].items():
-            rate = success_vs_budget(s["samples"]["time"],
-                                     s["samples"]["success_ignoring_time"], budgets)
-            ax.plot(budgets * 1e3, np.array(rate) * 100, label=sname)
+        for kind, e in results["robots"][rname]["seeds"].items():
+            for k, (sname, s) in enumerate(e["solvers"].items()):
+                rate = success_vs_budget(s["samples"]["time"],
+                                         s["samples"]["success_ignoring_time"], budgets)
+                ax.plot(budgets * 1e3, np.array(rate) * 100, styles.get(kind, "-"),
+                        color=f"C{k}", label=f"{sname} {kind}")
         ax.set_xscale("log")
         ax.set_title(rname)
         ax.set_xlabel("time budget [ms]")
         ax.set_ylabel("success [%]")
         ax.set_ylim(0, 101)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=6, loc="lower right")
     for ax in list(axes.flat)[len(names):]:
         ax.axis("off")
     fig.suptitle(f"IK success vs time budget (N={results['meta']['n']}, each solver's own "
@@ -594,8 +704,10 @@ def plot_success_vs_budget(results, path, log=print):
 # --------------------------------------------------------------------------------------
 def add_arguments(parser):
     parser.add_argument("--robots", default=",".join(DEFAULT_ROBOTS),
-                        help="comma-separated robot names (config/<name>.yaml) or config "
-                             f"paths (default: {','.join(DEFAULT_ROBOTS)})")
+                        help="comma-separated arm names of bench/real_urdfs.py (real URDFs), "
+                             "'all-arms' for every one that loads, or robot files "
+                             "(config:<name> for config/<name>.yaml, or a path) (default: "
+                             f"{','.join(DEFAULT_ROBOTS)})")
     parser.add_argument("-n", "--samples", type=int, default=None,
                         help=f"random targets per robot (default {DEFAULT_N})")
     parser.add_argument("--quick", action="store_true",
@@ -613,9 +725,12 @@ def add_arguments(parser):
                         help="comma-separated peers among " + ", ".join(PEERS)
                              + "; 'auto' (default) = all, skipping those not installed; "
                                "'none' = ours only")
-    parser.add_argument("--tracik-eps", type=float, default=POSITION_TOLERANCE,
+    parser.add_argument("--tracik-eps", type=float, default=TRACIK_EPS,
                         help="TRAC-IK's eps (bound on each twist component; default "
-                             f"{POSITION_TOLERANCE:g}, its own default)")
+                             f"{TRACIK_EPS:.4g} = 1e-5/sqrt(3), so that it implies our norm)")
+    parser.add_argument("--seeds", default=",".join(SEED_KINDS),
+                        help="comma-separated seed kinds among " + ", ".join(SEED_KINDS)
+                             + " (default: all)")
     parser.add_argument("--out", default=None,
                         help="output folder (default bench/results/<date-time>)")
     parser.add_argument("--no-plot", action="store_true", help="skip the matplotlib plot")
@@ -649,7 +764,15 @@ def run_from_args(args, command=None):
         base = root / "bench" / "results" if (root / "bench").is_dir() \
             else Path.cwd() / "bench_results"
         out = base / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    results = run_benchmark(robots=[r.strip() for r in args.robots.split(",") if r.strip()],
+    robots = [r.strip() for r in args.robots.split(",") if r.strip()]
+    if robots == ["all-arms"]:
+        from real_urdfs import ARMS
+        robots = [a.name for a in ARMS if not a.refused]
+    kinds = [k.strip() for k in args.seeds.split(",") if k.strip()]
+    bad = [k for k in kinds if k not in SEED_KINDS]
+    if bad or not kinds:
+        raise SystemExit(f"unknown seed kind(s) {bad}; choose among {', '.join(SEED_KINDS)}")
+    results = run_benchmark(robots=robots, seed_kinds=kinds,
                             n=n, seed=args.seed, budget=args.budget / 1e3, peers=peers,
                             warmup=args.warmup, out_dir=out, plot=not args.no_plot,
                             options=options, command=command, tracik_eps=args.tracik_eps)

@@ -100,17 +100,44 @@ def test_quaternion_conversion_round_trips():
 def test_tiny_run_writes_json_with_expected_keys(tmp_path):
     pytest.importorskip("ros2_residual_ik.solver")
     from ros2_residual_ik import solve  # noqa: F401  (skip cleanly until the solver lands)
-    benchmark.run_benchmark(robots=["seed_7dof"], n=5, seed=3, peers=[],
+    benchmark.run_benchmark(robots=["seed_7dof", "puma560"], n=5, seed=3, peers=[],
                                       warmup=1, out_dir=tmp_path, plot=False,
                                       log=lambda msg: None)
     data = json.loads((tmp_path / "results.json").read_text())
     assert (tmp_path / "results.md").read_text().startswith("IK benchmark")
     assert data["meta"]["n"] == 5 and data["meta"]["rng_seed"] == 3
-    entry = data["robots"]["seed_7dof"]
-    assert set(entry["solvers"]) == {benchmark.OURS}
-    s = entry["solvers"][benchmark.OURS]
-    for key in ("success_rate", "median_time", "mean_time", "p99_time", "mean_iterations",
-                "mean_restarts", "limit_violations", "failure_statuses", "samples"):
-        assert key in s
-    assert len(s["samples"]["time"]) == 5
-    assert 0.0 <= s["success_rate"] <= 1.0
+    assert data["meta"]["seed_kinds"] == ["mid", "random", "near"]
+    # puma560 is the rtb-data URDF through load_robot (velocity 0: it warned), seed_7dof the
+    # robot file
+    assert "rtb-data" in data["robots"]["puma560"]["source"]
+    assert any("velocity" in w for w in data["robots"]["puma560"]["load_warnings"])
+    for name in ("seed_7dof", "puma560"):
+        for kind in ("mid", "random", "near"):
+            entry = data["robots"][name]["seeds"][kind]
+            assert set(entry["solvers"]) == {benchmark.OURS}
+            s = entry["solvers"][benchmark.OURS]
+            for key in ("success_rate", "median_time", "mean_time", "p99_time",
+                        "mean_iterations", "mean_restarts", "limit_violations",
+                        "failure_statuses", "samples"):
+                assert key in s
+            assert len(s["samples"]["time"]) == 5
+            assert 0.0 <= s["success_rate"] <= 1.0
+
+
+def test_seed_kinds(robot):
+    qs, _ = benchmark.sample_problems(robot, 50, 1)
+    mid = benchmark.sample_seeds(robot, qs, "mid", 1)
+    assert np.all(mid == robot.mid)
+    rand = benchmark.sample_seeds(robot, qs, "random", 1)
+    assert all(robot.within_limits(q) for q in rand) and np.ptp(rand, axis=0).min() > 0.5
+    near = benchmark.sample_seeds(robot, qs, "near", 1)
+    assert all(robot.within_limits(q) for q in near)
+    assert np.max(np.abs(near - qs)) <= benchmark.NEAR and np.max(np.abs(near - qs)) > 0.05
+    with pytest.raises(ValueError):
+        benchmark.sample_seeds(robot, qs, "far", 1)
+
+
+def test_peer_tolerances_match_ours():
+    assert benchmark.RTB_TOL == pytest.approx(0.5 * 1e-5 ** 2)
+    # TRAC-IK bounds each twist component by eps: sqrt(3) eps is the norm it implies
+    assert np.sqrt(3) * benchmark.TRACIK_EPS == pytest.approx(1e-5)
