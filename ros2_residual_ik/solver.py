@@ -13,6 +13,7 @@ from .errors import InvalidOptionError, InvalidSeedError, InvalidTargetError
 from .objectives import make_objective
 from .redundancy import solve_attempt_partitioned
 from .residuals import RESIDUALS, ROTVEC, residual
+from .seeds import NEAREST, plan
 from .robot import Robot
 
 MODES = ("speed", "distance", "objective")
@@ -306,6 +307,8 @@ class Solver:
         self.settings = make_settings(robot, self.options)
         self._problem = _Problem(robot, self.settings)
         self._derived: dict = {}   # per-call overrides -> Solver, bounded
+        # Restarts start from the sampled configurations nearest the target (seeds.py).
+        self._table = robot.seed_table if self.settings.restarts else None
 
     def with_options(self, **overrides: Any) -> "Solver":
         """A Solver with ``overrides`` applied to these options (validated, kept for reuse)."""
@@ -347,12 +350,24 @@ class Solver:
         pt = np.ascontiguousarray(T[:3, 3])
         deadline = t0 + s.timeout
         rng = None
+        nearest = None     # indices of the seed table's samples nearest the target
         hist_n = s.max_iterations + 1 if s.history else 0
         best = None        # (score, record) of the best converged solution
         fallback = None    # lowest-G attempt, returned when nothing converges
         iterations = 0
         restarts = 0
         q_start = q_seed
+        table = self._table
+        swapped = False    # the nearest sample went first, the seed is the first restart
+        if table is not None and s.mode == "speed" and s.max_restarts != 0:
+            nearest = np.empty(NEAREST, dtype=np.int64)
+            swapped = plan(robot.origins, robot.tip, robot.axes, robot.types, q_seed, pt,
+                           Rt, table.positions, table.rotations, table.weight, table.gate,
+                           nearest)
+            if nearest[0] == -2:
+                nearest = None
+            if swapped:
+                q_start = table.q[nearest[0]].copy()
         last_outcome = None
         max_iter = s.max_iterations
         per_iteration = 0.0      # measured cost of one iteration [s], to respect the deadline
@@ -403,10 +418,17 @@ class Solver:
                 min(s.max_iterations, int(left / per_iteration))
             if left <= 0.0 or max_iter < 1:
                 break
-            if rng is None:
-                rng = np.random.default_rng(s.random_seed)
-            q_start = robot.random_q(rng)
             restarts += 1
+            if nearest is None and table is not None:
+                nearest = table.nearest(Rt, pt)
+            if swapped and restarts == 1:
+                q_start = q_seed
+            elif nearest is not None and restarts <= nearest.shape[0]:
+                q_start = table.q[nearest[restarts - 1]].copy()
+            else:
+                if rng is None:
+                    rng = np.random.default_rng(s.random_seed)
+                q_start = robot.random_q(rng)
         elapsed = time.perf_counter() - t0
         if best is not None:
             q, outcome, G, angle, perr, hist = best[1]

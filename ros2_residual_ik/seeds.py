@@ -1,0 +1,145 @@
+"""Restart seeds from a coarse sampling of the workspace (beyond the paper).
+
+A random restart starts from a random joint vector, whose tip is usually far from the
+target; from there the iteration converges in fewer than half of the attempts on the
+shipped arms. ``SeedTable`` samples ``size`` joint vectors uniformly within the limits once
+per robot and keeps their tip poses. A restart instead starts from the sampled
+configurations whose tip poses are nearest the target, in the distance
+
+    |p - p_t|^2 + ROTATION_WEIGHT * reach^2 * |R - R_t|_F^2
+
+(``reach``: the largest tip distance from the base in the sample, so that both terms are
+lengths squared). Measured on ur5, panda, puma560 and kinova from 500 random targets, the
+nearest of 2048 samples converges on the first attempt 75-94 % of the time, where a random
+seed does 29-54 % (README, "Speed from any seed").
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from . import kinematics
+
+#: Samples per robot: the nearest of 2048 converged in 75-94 % of first attempts, of 1024
+#: in 69-94 %; the search over 2048 costs a few microseconds.
+DEFAULT_SIZE = 2048
+#: Weight of the rotation term (relative to reach^2); 0.01-0.05 measured alike, 0 worse.
+ROTATION_WEIGHT = 0.05
+#: Nearest samples tried as restarts before random restarts take over.
+NEAREST = 4
+#: In speed mode a seed whose tip is more than this many times farther (in the table's
+#: distance) from the target than the nearest sample's is tried after that sample, not
+#: before. Measured on 7 arms: no "near" seed (the solution moved by up to 0.1 rad per
+#: joint) is ever that far, and 96-99 % of mid-limit and random seeds are.
+SWAP_FACTOR = 4.0
+_RNG_SEED = 20260817  # the table is the same on every run
+
+
+@njit(cache=True)
+def _tip_poses(origins, tip, axes, types, qs, positions, rotations):
+    n = qs.shape[1]
+    J = np.empty((6, n))
+    ws = kinematics.workspace(n)
+    for k in range(qs.shape[0]):
+        kinematics.fk_into(origins, tip, axes, types, qs[k], J, False, False, ws)
+        for a in range(3):
+            positions[k, a] = ws[0, 3, a]
+            for b in range(3):
+                rotations[k, 3 * a + b] = ws[0, a, b]
+
+
+@njit(cache=True)
+def pose_distance(p, R, pt, Rt, weight):
+    """The table's distance between a pose (p, R) and the target (pt, Rt)."""
+    d = 0.0
+    for a in range(3):
+        d += (p[a] - pt[a]) ** 2
+    e = 0.0
+    for a in range(3):
+        for b in range(3):
+            e += (R[a, b] - Rt[a, b]) ** 2
+    return d + weight * e
+
+
+@njit(cache=True)
+def nearest(positions, rotations, pt, Rt, weight, out):
+    """Indices of the ``out.shape[0]`` samples nearest the target, nearest first, into
+    ``out``; returns the distance of the nearest."""
+    k_max = out.shape[0]
+    best = np.full(k_max, np.inf)
+    for a in range(k_max):
+        out[a] = -1
+    for k in range(positions.shape[0]):
+        d = (positions[k, 0] - pt[0]) ** 2 + (positions[k, 1] - pt[1]) ** 2 \
+            + (positions[k, 2] - pt[2]) ** 2
+        if d >= best[k_max - 1]:
+            continue  # the rotation term only adds
+        e = 0.0
+        for a in range(3):
+            for b in range(3):
+                e += (rotations[k, 3 * a + b] - Rt[a, b]) ** 2
+        d += weight * e
+        if d >= best[k_max - 1]:
+            continue
+        j = k_max - 1
+        while j > 0 and best[j - 1] > d:
+            best[j] = best[j - 1]
+            out[j] = out[j - 1]
+            j -= 1
+        best[j] = d
+        out[j] = k
+    return best[0]
+
+
+@njit(cache=True)
+def plan(origins, tip, axes, types, q_seed, pt, Rt, positions, rotations, weight, gate,
+         out):
+    """Where a speed-mode solve starts. Computes the seed's tip distance from the target;
+    when it is below ``gate`` (so far inside SWAP_FACTOR times any nearest sample's that
+    the table need not be searched) returns False with ``out[0] = -2`` (not searched).
+    Otherwise fills ``out`` with the nearest samples and returns whether the nearest is
+    SWAP_FACTOR times nearer than the seed (then it is tried first)."""
+    n = q_seed.shape[0]
+    J = np.empty((6, n))
+    ws = kinematics.workspace(n)
+    kinematics.fk_into(origins, tip, axes, types, q_seed, J, False, False, ws)
+    d_seed = pose_distance(ws[0, 3], ws[0, :3], pt, Rt, weight)
+    if d_seed <= gate:
+        out[0] = -2
+        return False
+    d_near = nearest(positions, rotations, pt, Rt, weight, out)
+    return d_seed > SWAP_FACTOR * d_near
+
+
+class SeedTable:
+    """``size`` joint vectors uniform within the robot's limits and their tip poses."""
+
+    def __init__(self, robot, size: int = DEFAULT_SIZE) -> None:
+        rng = np.random.default_rng(_RNG_SEED)
+        lo = np.where(robot.limited, robot.lower, -np.pi)
+        hi = np.where(robot.limited, robot.upper, np.pi)
+        self.q = np.ascontiguousarray(rng.uniform(lo, hi, size=(size, robot.n)))
+        self.positions = np.empty((size, 3))
+        self.rotations = np.empty((size, 9))
+        _tip_poses(robot.origins, robot.tip, robot.axes, robot.types, self.q,
+                   self.positions, self.rotations)
+        reach = float(np.max(np.linalg.norm(self.positions, axis=1))) if size else 1.0
+        self.weight = ROTATION_WEIGHT * max(reach, 1e-3) ** 2
+        # The gate of ``plan``: SWAP_FACTOR times the smallest nearest-sample distance of
+        # 64 probe poses (drawn like the table); a seed nearer than that is tried first
+        # without searching the table.
+        probe = np.empty(1, dtype=np.int64)
+        d_min = np.inf
+        for k in range(min(64, size)):
+            q = rng.uniform(lo, hi)
+            T = robot.fk(q)
+            d_min = min(d_min, nearest(self.positions, self.rotations,
+                                       np.ascontiguousarray(T[:3, 3]),
+                                       np.ascontiguousarray(T[:3, :3]), self.weight, probe))
+        self.gate = SWAP_FACTOR * d_min if np.isfinite(d_min) else 0.0
+
+    def nearest(self, Rt: np.ndarray, pt: np.ndarray, count: int = NEAREST) -> np.ndarray:
+        """Indices of the ``count`` samples whose tips are nearest the target."""
+        out = np.empty(count, dtype=np.int64)
+        nearest(self.positions, self.rotations, pt, Rt, self.weight, out)
+        return out[out >= 0]

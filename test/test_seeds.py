@@ -1,0 +1,100 @@
+"""Restart seeds from a coarse sampling of the workspace (ros2_residual_ik.seeds): the
+nearest samples are found exactly, the table is reproducible, and the solver uses it
+without giving up the user's seed when that seed is near."""
+import numpy as np
+import pytest
+from conftest import assert_solution
+
+from ros2_residual_ik import Solver
+from ros2_residual_ik.seeds import NEAREST, SeedTable, nearest, plan
+
+
+@pytest.fixture(scope="module")
+def panda(robots):
+    return robots["panda"]
+
+
+def brute_force(table, T, count):
+    d = np.sum((table.positions - T[:3, 3]) ** 2, axis=1) \
+        + table.weight * np.sum((table.rotations - T[:3, :3].reshape(-1)) ** 2, axis=1)
+    return np.argsort(d, kind="stable")[:count], np.sort(d)[0]
+
+
+def test_nearest_samples_match_a_brute_force_search(panda):
+    table = panda.seed_table
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        T = panda.fk(panda.random_q(rng))
+        out = np.empty(6, dtype=np.int64)
+        d0 = nearest(table.positions, table.rotations, np.ascontiguousarray(T[:3, 3]),
+                     np.ascontiguousarray(T[:3, :3]), table.weight, out)
+        expected, d_expected = brute_force(table, T, 6)
+        np.testing.assert_array_equal(out, expected)
+        assert d0 == pytest.approx(d_expected)
+
+
+def test_the_table_is_reproducible_within_the_limits_and_its_poses_are_fk(robots):
+    robot = robots["ur5"]
+    a, b = SeedTable(robot, size=300), SeedTable(robot, size=300)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert all(robot.within_limits(q) for q in a.q)
+    for k in (0, 17, 299):
+        T = robot.fk(a.q[k])
+        np.testing.assert_allclose(a.positions[k], T[:3, 3], atol=1e-12)
+        np.testing.assert_allclose(a.rotations[k], T[:3, :3].reshape(-1), atol=1e-12)
+    assert robot.seed_table is robot.seed_table  # built once per robot
+
+
+def _plan(robot, q_seed, T):
+    t = robot.seed_table
+    out = np.empty(NEAREST, dtype=np.int64)
+    swap = plan(robot.origins, robot.tip, robot.axes, robot.types, q_seed,
+                np.ascontiguousarray(T[:3, 3]), np.ascontiguousarray(T[:3, :3]),
+                t.positions, t.rotations, t.weight, t.gate, out)
+    return swap, out
+
+
+def test_a_seed_at_the_solution_is_kept_first_and_the_table_is_not_searched(panda):
+    q = panda.random_q(np.random.default_rng(1))
+    swap, out = _plan(panda, q, panda.fk(q))
+    assert not swap and out[0] == -2
+
+
+def test_a_far_seed_goes_after_the_nearest_sample(panda):
+    rng = np.random.default_rng(2)
+    swaps = 0
+    for _ in range(50):
+        T = panda.fk(panda.random_q(rng))
+        swap, out = _plan(panda, panda.random_q(rng), T)
+        swaps += swap
+        assert out[0] == brute_force(panda.seed_table, T, 1)[0][0]
+    assert swaps >= 40
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "puma560"])
+def test_near_seeds_keep_their_branch(robots, name):
+    """Seeds within 0.1 rad per joint of a solution come back to (close to) that solution:
+    the table never takes their place."""
+    robot = robots[name]
+    solver = Solver(robot, timeout=0.5)
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        q = robot.random_q(rng)
+        T = robot.fk(q)
+        seed = np.clip(q + rng.uniform(-0.1, 0.1, robot.n), robot.lower, robot.upper)
+        result = solver.solve(T, seed=seed)
+        assert result.success and result.restarts == 0
+        assert_solution(robot, result.q, T)
+        assert np.max(np.abs(robot.joint_distance(q, result.q))) < 0.2
+
+
+@pytest.mark.parametrize("mode", ["speed", "distance"])
+def test_solves_from_far_seeds_converge_in_every_mode(robots, mode):
+    robot = robots["puma560"]
+    solver = Solver(robot, timeout=0.5 if mode == "speed" else 0.02, mode=mode)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        T = robot.fk(robot.random_q(rng))
+        result = solver.solve(T, seed=robot.random_q(rng))
+        assert result.success, result.message
+        assert_solution(robot, result.q, T)
