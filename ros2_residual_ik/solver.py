@@ -13,7 +13,8 @@ from .errors import InvalidOptionError, InvalidSeedError, InvalidTargetError
 from .objectives import make_objective
 from .redundancy import solve_attempt_partitioned
 from .residuals import RESIDUALS, ROTVEC, residual
-from .seeds import NEAREST, plan
+from .fastpath import OK, start, target_defect
+from .seeds import NEAREST
 from .robot import Robot
 
 MODES = ("speed", "distance", "objective")
@@ -158,32 +159,6 @@ def use_partitioned(s, robot):
     return s.inverse == "partitioned"
 
 
-@njit(cache=True)
-def _target_defect(T):
-    """0 for a rigid transform; else 1 NaN/inf, 2 bad last row, 3 non-orthonormal rotation
-    (with the largest |R^T R - I| entry), 4 a reflection."""
-    for i in range(4):
-        for j in range(4):
-            if not np.isfinite(T[i, j]):
-                return 1, 0.0
-    if abs(T[3, 0]) > 1e-9 or abs(T[3, 1]) > 1e-9 or abs(T[3, 2]) > 1e-9 \
-            or abs(T[3, 3] - 1.0) > 1e-9:
-        return 2, 0.0
-    err = 0.0
-    for i in range(3):
-        for j in range(3):
-            dot = T[0, i] * T[0, j] + T[1, i] * T[1, j] + T[2, i] * T[2, j]
-            err = max(err, abs(dot - (1.0 if i == j else 0.0)))
-    if err > 1e-6:
-        return 3, err
-    det = (T[0, 0] * (T[1, 1] * T[2, 2] - T[1, 2] * T[2, 1])
-           - T[0, 1] * (T[1, 0] * T[2, 2] - T[1, 2] * T[2, 0])
-           + T[0, 2] * (T[1, 0] * T[2, 1] - T[1, 1] * T[2, 0]))
-    if det < 0:
-        return 4, det
-    return 0, 0.0
-
-
 def check_target(T):
     """The target must be a finite 4x4 rigid transform with an orthonormal rotation."""
     try:
@@ -193,7 +168,7 @@ def check_target(T):
     if T.shape != (4, 4):
         raise InvalidTargetError(f"target must be a 4x4 homogeneous transform, got shape "
                                  f"{T.shape}")
-    code, value = _target_defect(T)
+    code, value = target_defect(np.ascontiguousarray(T))
     if code == 1:
         raise InvalidTargetError("target contains NaN or inf")
     if code == 2:
@@ -293,6 +268,9 @@ def _within_axis_tolerances(robot, q, T, tolerances):
 
 _HIST_EMPTY = np.empty(0)
 _HIST_EMPTY_I = np.empty(0, dtype=np.int64)
+_NO_TABLE_Q = np.empty((0, 1))
+_NO_TABLE_P = np.empty((0, 3))
+_NO_TABLE_R = np.empty((0, 9))
 
 
 class Solver:
@@ -342,52 +320,88 @@ class Solver:
             return self.with_options(**overrides)._solve(target, seed, t0)
         return self._solve(target, seed, t0)
 
+    def _seed(self, seed):
+        """The seed as a fresh float array of the robot's length (mid-limits when None);
+        the compiled start checks its values."""
+        robot = self.robot
+        if seed is None:
+            return robot.mid.copy()
+        try:
+            q = np.array(seed, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            check_seed(robot, seed, self.settings.seed_limit_tolerance)  # raises
+        if q.shape[0] != robot.n:
+            check_seed(robot, seed, self.settings.seed_limit_tolerance)  # raises
+        return q
+
     def _solve(self, target, seed, t0):
         robot, s, problem = self.robot, self.settings, self._problem
-        T = check_target(target)
-        q_seed = check_seed(robot, seed, s.seed_limit_tolerance)
-        Rt = np.ascontiguousarray(T[:3, :3])
-        pt = np.ascontiguousarray(T[:3, 3])
+        try:
+            T = np.ascontiguousarray(target, dtype=float)
+        except (TypeError, ValueError):
+            T = None
+        if T is None or T.shape != (4, 4):
+            check_target(target)  # raises the named error
+        q_seed = self._seed(seed)
         deadline = t0 + s.timeout
         rng = None
-        nearest = None     # indices of the seed table's samples nearest the target
         hist_n = s.max_iterations + 1 if s.history else 0
+        hG = np.full(hist_n, np.nan) if hist_n else _HIST_EMPTY
+        hS = np.full(hist_n, -1, dtype=np.int64) if hist_n else _HIST_EMPTY_I
+        table = self._table
+        # In speed mode the start may be the seed table's sample nearest the target
+        # (seeds.plan); the first attempt runs in the same compiled call as the checks.
+        use_plan = table is not None and s.mode == "speed" and s.max_restarts != 0
+        nearest = np.empty(NEAREST, dtype=np.int64)
+        Rt = np.empty((3, 3))
+        pt = np.empty(3)
+        tq, tpos, trot = (table.q, table.positions, table.rotations) if table is not None \
+            else (_NO_TABLE_Q, _NO_TABLE_P, _NO_TABLE_R)
+        origins, tip, axes, types, ws = problem.chain
+        code, value, swapped, q, outcome, it, G, angle, perr = start(
+            T, q_seed, robot.lower, robot.upper, robot.limited, s.seed_limit_tolerance,
+            origins, tip, axes, types, ws, problem.w, problem.rows, problem.kind,
+            problem.jacobian, problem.step_rule, problem.limit_rule, s.max_iterations,
+            s.jacobian_refresh, problem.params, tq, tpos, trot,
+            table.weight if table is not None else 0.0,
+            table.gate if table is not None else 0.0, use_plan, nearest,
+            not problem.partitioned, Rt, pt, hG, hS)
+        if code != OK:
+            check_target(T)
+            check_seed(robot, seed, s.seed_limit_tolerance)
+            raise AssertionError(f"start() reported {code} but the checks passed")
+        if not use_plan or nearest[0] == -2:
+            nearest = None  # searched on the first restart, if there is one
+        attempted = not problem.partitioned  # the first attempt ran in start()
+        q_start = q
         best = None        # (score, record) of the best converged solution
         fallback = None    # lowest-G attempt, returned when nothing converges
         iterations = 0
         restarts = 0
-        q_start = q_seed
-        table = self._table
-        swapped = False    # the nearest sample went first, the seed is the first restart
-        if table is not None and s.mode == "speed" and s.max_restarts != 0:
-            nearest = np.empty(NEAREST, dtype=np.int64)
-            swapped = plan(robot.origins, robot.tip, robot.axes, robot.types, q_seed, pt,
-                           Rt, table.positions, table.rotations, table.weight, table.gate,
-                           nearest)
-            if nearest[0] == -2:
-                nearest = None
-            if swapped:
-                q_start = table.q[nearest[0]].copy()
         last_outcome = None
         max_iter = s.max_iterations
         per_iteration = 0.0      # measured cost of one iteration [s], to respect the deadline
+        t_attempt = t0
         while True:
-            t_attempt = time.perf_counter()
-            hG = np.full(hist_n, np.nan) if hist_n else _HIST_EMPTY
-            hS = np.full(hist_n, -1, dtype=np.int64) if hist_n else _HIST_EMPTY_I
-            if problem.partitioned:
-                q, outcome, it, G, angle, perr = solve_attempt_partitioned(
-                    robot, problem, s, Rt, pt, q_start, q_seed, hG, hS, max_iter)
+            if attempted:
+                attempted = False
             else:
-                q, outcome, it, G, angle, perr = steps.solve_attempt(
-                    problem.chain, Rt, pt, problem.w, problem.rows, problem.kind, q_start,
-                    robot.lower, robot.upper, robot.limited, problem.jacobian,
-                    problem.step_rule, problem.limit_rule, max_iter, s.jacobian_refresh,
-                    problem.params, hG, hS)
+                t_attempt = time.perf_counter()
+                if restarts:
+                    hG = np.full(hist_n, np.nan) if hist_n else _HIST_EMPTY
+                    hS = np.full(hist_n, -1, dtype=np.int64) if hist_n else _HIST_EMPTY_I
+                if problem.partitioned:
+                    q, outcome, it, G, angle, perr = solve_attempt_partitioned(
+                        robot, problem, s, Rt, pt, q_start, q_seed, hG, hS, max_iter)
+                else:
+                    q, outcome, it, G, angle, perr = steps.solve_attempt(
+                        problem.chain, Rt, pt, problem.w, problem.rows, problem.kind,
+                        q_start, robot.lower, robot.upper, robot.limited, problem.jacobian,
+                        problem.step_rule, problem.limit_rule, max_iter,
+                        s.jacobian_refresh, problem.params, hG, hS)
             iterations += it
-            now = time.perf_counter()
             if it > 0:
-                cost = (now - t_attempt) / it
+                cost = (time.perf_counter() - t_attempt) / it
                 per_iteration = cost if per_iteration == 0.0 else 0.5 * (per_iteration + cost)
             last_outcome = outcome
             if outcome == steps.CONVERGED and problem.tolerances is not None:
@@ -418,6 +432,8 @@ class Solver:
                 min(s.max_iterations, int(left / per_iteration))
             if left <= 0.0 or max_iter < 1:
                 break
+            # restarts: the seed (when a table sample went first), the table's samples
+            # nearest the target, then random joint vectors
             restarts += 1
             if nearest is None and table is not None:
                 nearest = table.nearest(Rt, pt)
