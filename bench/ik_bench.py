@@ -134,7 +134,10 @@ def sample_problems(robot, n, seed):
 class OursAdapter:
     name = OURS
 
-    def __init__(self, robot, budget, tolerance=POSITION_TOLERANCE, options=None):
+    def __init__(self, robot, budget, tolerance=POSITION_TOLERANCE, options=None,
+                 name=None):
+        if name:
+            self.name = name
         self.robot = robot
         self.budget = budget
         self.tolerance = tolerance
@@ -287,7 +290,8 @@ def make_peers(robot, names, budget, log, tracik_eps=TRACIK_EPS):
 # --------------------------------------------------------------------------------------
 # Running
 # --------------------------------------------------------------------------------------
-def _record(solver, robot, target, seed, budget):
+def _timed_solve(solver, target, seed):
+    """The timed call alone: (q, claimed, iterations, restarts, status, elapsed)."""
     prepared = solver.prepare(target)
     t0 = time.perf_counter()
     try:
@@ -298,6 +302,16 @@ def _record(solver, robot, target, seed, budget):
             f"raised {type(exc).__name__}"
     else:
         elapsed = time.perf_counter() - t0
+    q = None if q is None else np.array(q, dtype=float)
+    return q, claimed, iterations, restarts, status, elapsed
+
+
+def _record(solver, robot, target, seed, budget):
+    return _verified(robot, target, budget, *_timed_solve(solver, target, seed))
+
+
+def _verified(robot, target, budget, q, claimed, iterations, restarts, status, elapsed):
+    """A sample's record: the independent check of a timed solve's answer."""
     check = check_solution(robot, target, q, POSITION_TOLERANCE, ORIENTATION_TOLERANCE)
     in_time = elapsed <= budget
     success = check.accurate and not check.limit_violation and in_time
@@ -402,10 +416,21 @@ def _comparison(o, e):
             "success_rate_difference": o["success_rate"] - e["success_rate"]}
 
 
+def variant_name(options):
+    return OURS + "[" + ",".join(f"{k}={v}" for k, v in options.items()) + "]"
+
+
 def run_robot(robot, n, seed, budget, peer_names, warmup, log, options=None,
-              tracik_eps=TRACIK_EPS, seed_kinds=SEED_KINDS):
+              tracik_eps=TRACIK_EPS, seed_kinds=SEED_KINDS, verify="each", variants=()):
+    """All solvers on one robot. ``verify`` "each" checks every answer right after its
+    solve (the protocol the issue measured: the check's scipy work runs between solves),
+    "after" checks them once the robot's run is over (between solves only the solvers
+    run)."""
     skipped = {}
     solvers = [OursAdapter(robot, budget, options=options)]
+    # other configurations of ours, in the same run (compared in the table, not ratioed)
+    solvers += [OursAdapter(robot, budget, options={**(options or {}), **v},
+                            name=variant_name(v)) for v in variants]
     peers, skipped_peers = make_peers(robot, peer_names, budget, log, tracik_eps)
     skipped.update(skipped_peers)
     solvers += peers
@@ -429,9 +454,13 @@ def run_robot(robot, n, seed, budget, peer_names, warmup, log, options=None,
             k = turn % len(solvers)
             turn += 1
             for s in solvers[k:] + solvers[:k]:  # rotate the order: no solver always first
-                records[kind][s.name].append(
-                    _record(s, robot, targets[i], seeds[kind][i].copy(), budget))
-        if (i + 1) % step == 0 or i + 1 == n:
+                if verify == "each":
+                    records[kind][s.name].append(
+                        _record(s, robot, targets[i], seeds[kind][i].copy(), budget))
+                else:
+                    records[kind][s.name].append(
+                        (i, _timed_solve(s, targets[i], seeds[kind][i].copy())))
+        if verify == "each" and ((i + 1) % step == 0 or i + 1 == n):
             parts = []
             for kind in seed_kinds:
                 rec = records[kind][OURS]
@@ -440,6 +469,13 @@ def run_robot(robot, n, seed, budget, peer_names, warmup, log, options=None,
                 parts.append(f"{kind} {rate:.1f}% med {med:.3f} ms")
             log(f"[{robot.name}] {i + 1}/{n} ({100 * (i + 1) // n}%) "
                 f"{time.perf_counter() - t_start:.1f} s, ours: " + "; ".join(parts))
+    if verify != "each":
+        for kind in seed_kinds:
+            for name, rec in records[kind].items():
+                records[kind][name] = [_verified(robot, targets[i], budget, *timed)
+                                       for i, timed in rec]
+        log(f"[{robot.name}] {n} targets in {time.perf_counter() - t_start:.1f} s, "
+            "checked after the run")
     out = {"n_joints": robot.n, "joint_names": robot.joint_names,
            "joint_types": robot.joint_types,
            "base_frame": robot.base_frame, "tip_frame": robot.tip_frame,
@@ -457,7 +493,8 @@ def run_robot(robot, n, seed, budget, peer_names, warmup, log, options=None,
 def run_benchmark(robots=DEFAULT_ROBOTS, n=DEFAULT_N, seed=DEFAULT_SEED,
                   budget=DEFAULT_BUDGET, peers=PEERS, warmup=DEFAULT_WARMUP,
                   out_dir=None, plot=True, log=None, options=None, command=None,
-                  tracik_eps=TRACIK_EPS, seed_kinds=SEED_KINDS):
+                  tracik_eps=TRACIK_EPS, seed_kinds=SEED_KINDS, verify="each",
+                  variants=()):
     """Run the benchmark; returns the results dict and, with out_dir, writes
     results.json, results.md and (matplotlib permitting) success_vs_budget.png there."""
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
@@ -467,6 +504,8 @@ def run_benchmark(robots=DEFAULT_ROBOTS, n=DEFAULT_N, seed=DEFAULT_SEED,
     results["meta"]["rtb_tol"] = RTB_TOL
     results["meta"]["seed_kinds"] = list(seed_kinds)
     results["meta"]["near"] = NEAR
+    results["meta"]["verify"] = verify
+    results["meta"]["variants"] = [dict(v) for v in variants]
     results["meta"]["load_average_start"] = _loadavg()
     for name in robots:
         robot, where, load_warnings = resolve_robot(name)
@@ -475,7 +514,7 @@ def run_benchmark(robots=DEFAULT_ROBOTS, n=DEFAULT_N, seed=DEFAULT_SEED,
         for w in load_warnings:
             log(f"[{robot.name}] load_robot warned: {w}")
         entry = run_robot(robot, n, seed, budget, list(peers), warmup, log, options,
-                          tracik_eps, seed_kinds)
+                          tracik_eps, seed_kinds, verify, variants)
         entry["source"] = where
         entry["load_warnings"] = load_warnings
         results["robots"][robot.name] = entry
@@ -586,7 +625,9 @@ def markdown_table(results):
              f"{m['position_tolerance']:g} m / {m['orientation_tolerance']:g} rad "
              f"(independent FK); RTB tol {m.get('rtb_tol', RTB_TOL):.3g}, TRAC-IK eps "
              f"{m.get('tracik_eps', TRACIK_EPS):.3g}; warm-up {m['warmup']} solves per solver "
-             f"excluded. {m['date']}, {m['host']['cpus']} CPUs" + _git_note(m)
+             f"excluded; answers checked {m.get('verify', 'each')}"
+             f"{' (right after each solve)' if m.get('verify', 'each') == 'each' else ''}."
+             f" {m['date']}, {m['host']['cpus']} CPUs" + _git_note(m)
              + _load_note(m) + ".", "",
              "| robot | seed | solver | success % | median ms | p99 ms | mean ms | "
              "mean iter | mean restarts | limit viol. | failures |",
@@ -728,6 +769,14 @@ def add_arguments(parser):
     parser.add_argument("--tracik-eps", type=float, default=TRACIK_EPS,
                         help="TRAC-IK's eps (bound on each twist component; default "
                              f"{TRACIK_EPS:.4g} = 1e-5/sqrt(3), so that it implies our norm)")
+    parser.add_argument("--variant", action="append", default=[],
+                        metavar="KEY=VALUE[,KEY=VALUE]",
+                        help="another configuration of our solver run beside the default "
+                             "in the same run, e.g. residual=xyz (repeatable)")
+    parser.add_argument("--verify", choices=("each", "after"), default="each",
+                        help="check each answer right after its solve (default, the "
+                             "issue's protocol) or all after the robot's run, so that only "
+                             "the solvers run between timed solves")
     parser.add_argument("--seeds", default=",".join(SEED_KINDS),
                         help="comma-separated seed kinds among " + ", ".join(SEED_KINDS)
                              + " (default: all)")
@@ -772,7 +821,15 @@ def run_from_args(args, command=None):
     bad = [k for k in kinds if k not in SEED_KINDS]
     if bad or not kinds:
         raise SystemExit(f"unknown seed kind(s) {bad}; choose among {', '.join(SEED_KINDS)}")
-    results = run_benchmark(robots=robots, seed_kinds=kinds,
+    variants = []
+    for text in args.variant:
+        v = {}
+        for kv in text.split(","):
+            key, _, value = kv.partition("=")
+            v[key.strip()] = _parse_value(value.strip())
+        variants.append(v)
+    results = run_benchmark(robots=robots, seed_kinds=kinds, verify=args.verify,
+                            variants=variants,
                             n=n, seed=args.seed, budget=args.budget / 1e3, peers=peers,
                             warmup=args.warmup, out_dir=out, plot=not args.no_plot,
                             options=options, command=command, tracik_eps=args.tracik_eps)

@@ -18,6 +18,7 @@ from .seeds import NEAREST
 from .robot import Robot
 
 MODES = ("speed", "distance", "objective")
+RESTART_SEEDS = ("table", "random")
 INVERSES = ("auto", "generalized", "partitioned")
 
 
@@ -80,7 +81,9 @@ class Settings:
     nu0: float = 1e-2                 # Levenberg-Marquardt nu(0) (Appendix II)
     nu_factor: float = 10.0           # Appendix II's xi > 1
     max_iterations: int = 100         # per attempt
-    restarts: bool = True             # random restarts within the timeout
+    restarts: bool = True             # restarts within the timeout
+    restart_seeds: str = "table"      # table: the sampled poses nearest the target first
+    #                                   (seeds.py), then random | random: random only
     max_restarts: int = -1            # -1: as many as the timeout allows
     random_seed: Optional[int] = None
     seed_limit_tolerance: float = 1e-3  # seeds this close outside the limits are clipped
@@ -115,6 +118,7 @@ def validate(s, robot):
     _choice("step_rule", s.step_rule, tuple(steps.STEP_RULES))
     _choice("limit_strategy", s.limit_strategy, tuple(steps.LIMIT_STRATEGIES))
     _choice("mode", s.mode, MODES)
+    _choice("restart_seeds", s.restart_seeds, RESTART_SEEDS)
     _choice("inverse", s.inverse, INVERSES)
     for name in ("tolerance", "dstep", "dmax", "nu0", "xi"):
         v = getattr(s, name)
@@ -286,7 +290,8 @@ class Solver:
         self._problem = _Problem(robot, self.settings)
         self._derived: dict = {}   # per-call overrides -> Solver, bounded
         # Restarts start from the sampled configurations nearest the target (seeds.py).
-        self._table = robot.seed_table if self.settings.restarts else None
+        self._table = robot.seed_table if (self.settings.restarts and
+                                           self.settings.restart_seeds == "table") else None
 
     def with_options(self, **overrides: Any) -> "Solver":
         """A Solver with ``overrides`` applied to these options (validated, kept for reuse)."""

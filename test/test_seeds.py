@@ -98,3 +98,19 @@ def test_solves_from_far_seeds_converge_in_every_mode(robots, mode):
         result = solver.solve(T, seed=robot.random_q(rng))
         assert result.success, result.message
         assert_solution(robot, result.q, T)
+
+
+def test_restart_seeds_random_turns_the_table_off_and_is_validated(robots):
+    from ros2_residual_ik import InvalidOptionError
+    robot = robots["ur5"]
+    assert Solver(robot)._table is robot.seed_table
+    plain = Solver(robot, restart_seeds="random", timeout=0.5)
+    assert plain._table is None
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        T = robot.fk(robot.random_q(rng))
+        result = plain.solve(T, seed=robot.random_q(rng))
+        assert result.success
+        assert_solution(robot, result.q, T)
+    with pytest.raises(InvalidOptionError, match="restart_seeds"):
+        Solver(robot, restart_seeds="nearest")
