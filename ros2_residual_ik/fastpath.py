@@ -46,8 +46,8 @@ def target_defect(T):
 @njit(cache=True)
 def start(T, q, lower, upper, limited, clip_tol, origins, tip, axes, types, ws, w, rows,
           kind, jacobian, step_rule, limit_rule, max_iter, refresh, params, table_q,
-          positions, rotations, weight, gate, use_plan, nearest, attempt, Rt, pt, hist_G,
-          hist_step):
+          positions, rotations, weight, gate, swap_factor, use_plan, nearest, attempt, Rt,
+          pt, hist_G, hist_step):
     """Checks, the start and (when ``attempt``) the first attempt.
 
     ``q`` is the seed, clipped and wrapped in place. Fills ``Rt``/``pt`` from ``T`` and, when
@@ -77,7 +77,7 @@ def start(T, q, lower, upper, limited, clip_tol, origins, tip, axes, types, ws, 
     q_start = q
     if use_plan:
         swapped = plan(origins, tip, axes, types, q, pt, Rt, positions, rotations, weight,
-                       gate, nearest)
+                       gate, swap_factor, nearest)
         if swapped:
             q_start = table_q[nearest[0]].copy()
     if not attempt:

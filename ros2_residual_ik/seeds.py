@@ -1,17 +1,17 @@
 """Restart seeds from a coarse sampling of the workspace (beyond the paper).
 
 A random restart starts from a random joint vector, whose tip is usually far from the
-target; from there the iteration converges in fewer than half of the attempts on the
-shipped arms. ``SeedTable`` samples ``size`` joint vectors uniformly within the limits once
-per robot and keeps their tip poses. A restart instead starts from the sampled
+target; from there the iteration converges in well under half of the attempts on most
+arms. ``SeedTable`` samples ``size`` joint vectors uniformly within the middle ``SPREAD``
+of the limits, once per robot, and keeps their tip poses. Restarts start from the sampled
 configurations whose tip poses are nearest the target, in the distance
 
     |p - p_t|^2 + ROTATION_WEIGHT * reach^2 * |R - R_t|_F^2
 
 (``reach``: the largest tip distance from the base in the sample, so that both terms are
-lengths squared). Measured on ur5, panda, puma560 and kinova from 500 random targets, the
-nearest of 2048 samples converges on the first attempt 75-94 % of the time, where a random
-seed does 29-54 % (README, "Speed from any seed").
+lengths squared), then from random joint vectors. In speed mode a seed far from the target
+(``SWAP_FACTOR``) goes after the nearest sample. README, "Speed from any seed", has the
+measurements.
 """
 from __future__ import annotations
 
@@ -25,6 +25,12 @@ from . import kinematics
 DEFAULT_SIZE = 2048
 #: Weight of the rotation term (relative to reach^2); 0.01-0.05 measured alike, 0 worse.
 ROTATION_WEIGHT = 0.05
+#: The samples are drawn from the middle ``SPREAD`` of each joint's range: the nearest
+#: sample then sits off the limits more often, and converged on the first attempt 82-91 %
+#: of the time on ur5, panda, tiago and puma560 from random seeds, against 74-80 % when
+#: drawn from the whole range (0.6 was worse on puma560, whose targets near a limit need
+#: a start near it).
+SPREAD = 0.8
 #: Nearest samples tried as restarts before random restarts take over.
 NEAREST = 4
 #: In speed mode a seed whose tip is more than this many times farther (in the table's
@@ -93,12 +99,12 @@ def nearest(positions, rotations, pt, Rt, weight, out):
 
 @njit(cache=True)
 def plan(origins, tip, axes, types, q_seed, pt, Rt, positions, rotations, weight, gate,
-         out):
+         swap_factor, out):
     """Where a speed-mode solve starts. Computes the seed's tip distance from the target;
     when it is below ``gate`` (so far inside SWAP_FACTOR times any nearest sample's that
     the table need not be searched) returns False with ``out[0] = -2`` (not searched).
     Otherwise fills ``out`` with the nearest samples and returns whether the nearest is
-    SWAP_FACTOR times nearer than the seed (then it is tried first)."""
+    ``swap_factor`` times nearer than the seed (then it is tried first)."""
     n = q_seed.shape[0]
     J = np.empty((6, n))
     ws = kinematics.workspace(n)
@@ -108,17 +114,18 @@ def plan(origins, tip, axes, types, q_seed, pt, Rt, positions, rotations, weight
         out[0] = -2
         return False
     d_near = nearest(positions, rotations, pt, Rt, weight, out)
-    return d_seed > SWAP_FACTOR * d_near
+    return d_seed > swap_factor * d_near
 
 
 class SeedTable:
     """``size`` joint vectors uniform within the robot's limits and their tip poses."""
 
-    def __init__(self, robot, size: int = DEFAULT_SIZE) -> None:
+    def __init__(self, robot, size: int = DEFAULT_SIZE, spread: float = SPREAD) -> None:
         rng = np.random.default_rng(_RNG_SEED)
         lo = np.where(robot.limited, robot.lower, -np.pi)
         hi = np.where(robot.limited, robot.upper, np.pi)
-        self.q = np.ascontiguousarray(rng.uniform(lo, hi, size=(size, robot.n)))
+        c, h = 0.5 * (lo + hi), 0.5 * (hi - lo) * spread
+        self.q = np.ascontiguousarray(rng.uniform(c - h, c + h, size=(size, robot.n)))
         self.positions = np.empty((size, 3))
         self.rotations = np.empty((size, 9))
         _tip_poses(robot.origins, robot.tip, robot.axes, robot.types, self.q,
@@ -136,7 +143,9 @@ class SeedTable:
             d_min = min(d_min, nearest(self.positions, self.rotations,
                                        np.ascontiguousarray(T[:3, 3]),
                                        np.ascontiguousarray(T[:3, :3]), self.weight, probe))
-        self.gate = SWAP_FACTOR * d_min if np.isfinite(d_min) else 0.0
+        self.d_min = d_min if np.isfinite(d_min) else 0.0
+        self.swap_factor = SWAP_FACTOR
+        self.gate = SWAP_FACTOR * self.d_min
 
     def nearest(self, Rt: np.ndarray, pt: np.ndarray, count: int = NEAREST) -> np.ndarray:
         """Indices of the ``count`` samples whose tips are nearest the target."""

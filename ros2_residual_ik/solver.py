@@ -369,7 +369,8 @@ class Solver:
             problem.jacobian, problem.step_rule, problem.limit_rule, s.max_iterations,
             s.jacobian_refresh, problem.params, tq, tpos, trot,
             table.weight if table is not None else 0.0,
-            table.gate if table is not None else 0.0, use_plan, nearest,
+            table.gate if table is not None else 0.0,
+            table.swap_factor if table is not None else 0.0, use_plan, nearest,
             not problem.partitioned, Rt, pt, hG, hS)
         if code != OK:
             check_target(T)

@@ -50,7 +50,7 @@ def _plan(robot, q_seed, T):
     out = np.empty(NEAREST, dtype=np.int64)
     swap = plan(robot.origins, robot.tip, robot.axes, robot.types, q_seed,
                 np.ascontiguousarray(T[:3, 3]), np.ascontiguousarray(T[:3, :3]),
-                t.positions, t.rotations, t.weight, t.gate, out)
+                t.positions, t.rotations, t.weight, t.gate, t.swap_factor, out)
     return swap, out
 
 
