@@ -3,6 +3,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+from numba import njit
 
 from . import kinematics
 from .errors import ConfigError, EmptyChainError, InvalidSeedError
@@ -13,6 +14,14 @@ JOINT_TYPES = ("revolute", "continuous", "prismatic")
 def wrap_angle(x):
     """Angles wrapped to (-pi, pi]: the shortest turn of a rotation by ``x``."""
     return np.pi - np.mod(np.pi - x, 2 * np.pi)
+
+
+@njit(cache=True)
+def _wrap_continuous(q, limited):
+    """In place: the joints that are not ``limited`` wrapped to (-pi, pi]."""
+    for i in range(q.shape[0]):
+        if not limited[i]:
+            q[i] = np.pi - np.mod(np.pi - q[i], 2.0 * np.pi)
 
 
 def rot_x(t):
@@ -225,11 +234,14 @@ class Robot:
                     and np.all(q[lim] <= self.upper[lim] + tol))
 
     def wrap(self, q) -> np.ndarray:
-        """Continuous joints wrapped to (-pi, pi]; other joints unchanged."""
+        """Continuous joints wrapped to (-pi, pi]; other joints unchanged (a new array)."""
         q = np.array(q, dtype=float)
-        c = ~self.limited
-        if np.any(c):
-            q[c] = wrap_angle(q[c])
+        if self.has_continuous:
+            if q.ndim == 1 and q.shape[0] == self.n:
+                _wrap_continuous(q, self.limited)
+            else:
+                c = ~self.limited
+                q[..., c] = wrap_angle(q[..., c])
         return q
 
     def joint_distance(self, q_from, q_to) -> np.ndarray:
