@@ -66,7 +66,8 @@ class Settings:
     #                                   | ypr (eq. 6)
     jacobian: str = "analytic"        # Appendix I | numeric | broyden (eqs. 12-14)
     jacobian_refresh: int = 10        # Broyden: recompute the true Jacobian every m iterations
-    step_rule: str = "trust_region"   # Steps 3-6 | line_search (27-30) | levenberg_marquardt
+    step_rule: str = "auto"           # auto | line_search (eqs. 27-30) | trust_region
+    #                                   (Steps 3-6) | levenberg_marquardt (Appendix II)
     inverse: str = "auto"             # Step 2 Case 1 "generalized" | Case 2 "partitioned"
     objective: Any = None             # M1 | M2 | M3 | paper | {name: weight} | callable
     limit_strategy: str = "shrink"    # Step 6 step reduction | clamp to the nearest limit
@@ -115,7 +116,7 @@ def _choice(name, value, allowed):
 def validate(s, robot):
     _choice("residual", s.residual, tuple(RESIDUALS))
     _choice("jacobian", s.jacobian, tuple(steps.JACOBIANS))
-    _choice("step_rule", s.step_rule, tuple(steps.STEP_RULES))
+    _choice("step_rule", s.step_rule, ("auto",) + tuple(steps.STEP_RULES))
     _choice("limit_strategy", s.limit_strategy, tuple(steps.LIMIT_STRATEGIES))
     _choice("mode", s.mode, MODES)
     _choice("restart_seeds", s.restart_seeds, RESTART_SEEDS)
@@ -155,6 +156,15 @@ def validate(s, robot):
     if s.step_rule == "levenberg_marquardt" and use_partitioned(s, robot):
         raise InvalidOptionError("Levenberg-Marquardt is a least-squares step; the paper "
                                  "pairs Case 2 with the trust region or the line search")
+
+
+def step_rule(s, robot):
+    """``auto``: the line search (eqs. 27-30) for Case 1, measured fastest from every kind
+    of seed (README, "Speed from any seed"); the trust region (Steps 3-6) for Case 2, whose
+    objective it lowers further."""
+    if s.step_rule == "auto":
+        return "trust_region" if use_partitioned(s, robot) else "line_search"
+    return s.step_rule
 
 
 def use_partitioned(s, robot):
@@ -235,7 +245,7 @@ class _Problem:
             raise InvalidOptionError("all residual weights are zero")
         self.kind = RESIDUALS[s.residual]
         self.jacobian = steps.JACOBIANS[s.jacobian]
-        self.step_rule = steps.STEP_RULES[s.step_rule]
+        self.step_rule = steps.STEP_RULES[step_rule(s, robot)]
         self.limit_rule = steps.LIMIT_STRATEGIES[s.limit_strategy]
         p = np.empty(steps.N_PARAMS)
         tol = s.tolerance

@@ -34,3 +34,21 @@ def test_a_default_solve_converges_where_eq7_saturates():
     assert_solution(robot, result.q, target)
     eq7 = solve(robot, target, seed=seed, restarts=False, residual="xyz")
     assert not eq7.success or eq7.iterations > result.iterations
+
+
+def test_the_default_step_rule_is_the_line_search_for_case_1_and_the_trust_region_for_case_2(
+        robots):
+    from ros2_residual_ik import steps
+    robot = robots["seed_7dof"]
+    assert Settings().step_rule == "auto"
+    assert Solver(robot)._problem.step_rule == steps.LINE_SEARCH
+    assert Solver(robot, objective="M1")._problem.step_rule == steps.TRUST_REGION  # Case 2
+    assert Solver(robot, step_rule="trust_region")._problem.step_rule == steps.TRUST_REGION
+    assert PAPER_SETTINGS["step_rule"] == "trust_region"
+    rng = np.random.default_rng(6)
+    solver = Solver(robot, timeout=0.5)
+    for _ in range(10):
+        target = robot.fk(robot.random_q(rng))
+        result = solver.solve(target, seed=robot.random_q(rng))
+        assert result.success, result.message
+        assert_solution(robot, result.q, target)

@@ -150,7 +150,10 @@ def test_case2_objective_ends_lower_than_pseudoinverse(robots, objective):
     better = 0
     total2 = totalp = 0.0
     for T in near_targets(robot, 8, seed=5, spread=0.8):
-        plain = solve(robot, T, seed=seed, restarts=False, inverse="generalized")
+        # the same step rule for both (Case 2's default, the trust region): the test is
+        # about the inverse
+        plain = solve(robot, T, seed=seed, restarts=False, inverse="generalized",
+                      step_rule="trust_region")
         case2 = solve(robot, T, seed=seed, restarts=False, objective=objective)
         if not (plain.success and case2.success):
             continue
