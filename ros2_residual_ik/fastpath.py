@@ -76,8 +76,8 @@ def start(T, q, lower, upper, limited, clip_tol, origins, tip, axes, types, ws, 
     swapped = False
     q_start = q
     if use_plan:
-        swapped = plan(origins, tip, axes, types, q, pt, Rt, positions, rotations, weight,
-                       gate, swap_factor, nearest)
+        swapped = plan(origins, tip, axes, types, ws, q, pt, Rt, positions, rotations,
+                       weight, gate, swap_factor, nearest)
         if swapped:
             q_start = table_q[nearest[0]].copy()
     if not attempt:

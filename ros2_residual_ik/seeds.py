@@ -98,17 +98,16 @@ def nearest(positions, rotations, pt, Rt, weight, out):
 
 
 @njit(cache=True)
-def plan(origins, tip, axes, types, q_seed, pt, Rt, positions, rotations, weight, gate,
+def plan(origins, tip, axes, types, ws, q_seed, pt, Rt, positions, rotations, weight, gate,
          swap_factor, out):
-    """Where a speed-mode solve starts. Computes the seed's tip distance from the target;
+    """Where a speed-mode solve starts. Computes the seed's tip distance from the target
+    (with the caller's FK workspace ``ws``, from ``kinematics.workspace``);
     when it is below ``gate`` (so far inside SWAP_FACTOR times any nearest sample's that
     the table need not be searched) returns False with ``out[0] = -2`` (not searched).
     Otherwise fills ``out`` with the nearest samples and returns whether the nearest is
     ``swap_factor`` times nearer than the seed (then it is tried first)."""
-    n = q_seed.shape[0]
-    J = np.empty((6, n))
-    ws = kinematics.workspace(n)
-    kinematics.fk_into(origins, tip, axes, types, q_seed, J, False, False, ws)
+    no_jacobian = np.empty((0, 0))  # fk_into leaves J alone without the Jacobian
+    kinematics.fk_into(origins, tip, axes, types, q_seed, no_jacobian, False, False, ws)
     d_seed = pose_distance(ws[0, 3], ws[0, :3], pt, Rt, weight)
     if d_seed <= gate:
         out[0] = -2

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from conftest import assert_solution
 
-from ros2_residual_ik import Solver
+from ros2_residual_ik import Solver, kinematics
 from ros2_residual_ik.seeds import NEAREST, SeedTable, nearest, plan
 
 
@@ -48,7 +48,8 @@ def test_the_table_is_reproducible_within_the_limits_and_its_poses_are_fk(robots
 def _plan(robot, q_seed, T):
     t = robot.seed_table
     out = np.empty(NEAREST, dtype=np.int64)
-    swap = plan(robot.origins, robot.tip, robot.axes, robot.types, q_seed,
+    swap = plan(robot.origins, robot.tip, robot.axes, robot.types,
+                kinematics.workspace(robot.n), q_seed,
                 np.ascontiguousarray(T[:3, 3]), np.ascontiguousarray(T[:3, :3]),
                 t.positions, t.rotations, t.weight, t.gate, t.swap_factor, out)
     return swap, out
