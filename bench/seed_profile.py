@@ -13,6 +13,7 @@ solver's defaults:
   ``restart_seeds`` table and random.
 
     .venv/bin/python bench/seed_profile.py [--robots ur5,panda,...] [-n 500]
+    .venv/bin/python bench/seed_profile.py --tables 2048:0.8:0.05,1024:0.8:0.05,...
 
 Only iteration counts and the fixed cost are printed: they do not depend on the machine's
 load the way wall times of whole solves do (bench/ik_bench.py measures those).
@@ -90,13 +91,49 @@ def profile(name, n, seed=11):
     return out
 
 
+def table_variants(name, n, variants, seed=11):
+    """First-attempt convergence from the nearest sample of seed tables built with other
+    (size, spread, rotation weight): {variant: fraction converged}."""
+    from ros2_residual_ik import seeds
+    robot, _, _ = resolve_robot(name)
+    single = Solver(robot, restarts=False)
+    single.warmup()
+    _, targets = sample_problems(robot, n, seed)
+    out = {}
+    for size, spread, weight in variants:
+        table = seeds.SeedTable(robot, size=size, spread=spread)
+        table.weight *= weight / seeds.ROTATION_WEIGHT
+        conv = 0
+        for T in targets:
+            k = table.nearest(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]),
+                              1)[0]
+            conv += single.solve(T, seed=table.q[k]).success
+        out[(size, spread, weight)] = conv / n
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="bench/seed_profile.py", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", default=",".join(DEFAULT_ROBOTS))
     parser.add_argument("-n", type=int, default=500)
+    parser.add_argument("--tables", default=None, metavar="SIZE:SPREAD:WEIGHT,...",
+                        help="instead: first-attempt convergence from the nearest sample of "
+                             "seed tables of these sizes, spreads and rotation weights, e.g. "
+                             "2048:0.8:0.05,1024:0.8:0.05,2048:1:0.05,2048:0.8:0")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")  # the URDFs' warnings (bench/ik_bench.py records them)
+    if args.tables:
+        variants = [tuple(t(v) for t, v in zip((int, float, float), x.split(":")))
+                    for x in args.tables.split(",")]
+        print("| robot | " + " | ".join(f"{a} samples, spread {b:g}, weight {c:g}"
+                                         for a, b, c in variants) + " |")
+        print("|---|" + "---:|" * len(variants))
+        for name in [r for r in args.robots.split(",") if r]:
+            conv = table_variants(name, args.n, variants)
+            print(f"| {name} | " + " | ".join(f"{100 * conv[v]:.0f} %" for v in variants)
+                  + " |", flush=True)
+        return 0
     print("| robot | fixed cost µs | µs/iteration | first attempt converged: random / mid / "
           "table | iterations converged / failed (random start) | attempts per solve from "
           "a random seed: table / random restarts | iterations per solve: table / random |")
