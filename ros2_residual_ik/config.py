@@ -93,7 +93,7 @@ def _array(params, key, n, default=None, scalar_ok=False):
         raise ConfigError(f"must hold numbers only, got {value!r}", key) from exc
     if n is not None and arr.shape != (n,):
         raise ConfigError(f"has {arr.size} entries but there are {n} joints", key)
-    if not np.all(np.isfinite(arr) | (key == "max_jerk")) or np.any(np.isnan(arr)):
+    if not np.all(np.isfinite(arr)):
         raise ConfigError("contains NaN or inf", key)
     return arr
 
@@ -262,15 +262,14 @@ def robot_from_parameters(params: dict, base_dir: str = ".") -> Robot:
         upper = _array(params, "upper_limits", n)
         vel = _array(params, "max_velocity", n)
         acc = _array(params, "max_acceleration", n)
+        jerk = _array(params, "max_jerk", n, scalar_ok=True) if "max_jerk" in params \
+            else [None] * n
         joints = [Joint(str(names[i]), str(types[i]), origins[i], np.array([0.0, 0.0, 1.0]),
-                        lower[i], upper[i], vel[i], acc[i]) for i in range(n)]
+                        lower[i], upper[i], vel[i], acc[i], jerk[i]) for i in range(n)]
         # The arrays are the DH model itself; a joint_limits.yaml adds what they lack.
         if joint_limits is not None:
             given = {attr for key, attr in LIMIT_ARRAYS if key in params}
             apply_joint_limits(joints, joint_limits, skip=given)
-        if "max_jerk" in params:
-            for j, v in zip(joints, _array(params, "max_jerk", n, scalar_ok=True)):
-                j.max_jerk = float(v)
     if joints:
         joints[0].origin = _transform(params, "base") @ joints[0].origin
     tip = tip @ _transform(params, "tool")

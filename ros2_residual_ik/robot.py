@@ -9,6 +9,9 @@ from . import kinematics
 from .errors import ConfigError, EmptyChainError, InvalidSeedError
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic")
+# A joint without a published jerk limit gets max_jerk = this x max_acceleration [1/s]:
+# its acceleration ramps to the limit in 50 ms.
+JERK_PER_ACCELERATION = 20.0
 
 
 def wrap_angle(x):
@@ -88,11 +91,11 @@ class Joint:
     upper: float = np.pi
     max_velocity: float = 1.0
     max_acceleration: float = 1.0
-    max_jerk: float = np.inf          # inf: no jerk limit known
+    max_jerk: Optional[float] = None   # None: JERK_PER_ACCELERATION * max_acceleration
 
 
 class Robot:
-    """A serial chain with joint limits, velocity and acceleration limits.
+    """A serial chain with joint limits, velocity, acceleration and jerk limits.
 
     ``tip`` is the fixed transform from the last joint's moving frame to the tip frame.
     """
@@ -120,8 +123,6 @@ class Robot:
         self.upper = np.empty(n)
         self.max_velocity = np.empty(n)
         self.max_acceleration = np.empty(n)
-        #: Jerk limit per joint [rad/s^3 or m/s^3], inf where none is known (a MoveIt
-        #: joint_limits.yaml or the robot file's max_jerk gives them); for motion timing.
         self.max_jerk = np.empty(n)
         for i, j in enumerate(joints):
             if j.type not in JOINT_TYPES:
@@ -148,13 +149,14 @@ class Robot:
                 if not (np.isfinite(value) and value > 0):
                     raise ConfigError(f"joint {j.name!r}: {key} must be a finite positive "
                                       f"number, got {value!r}", key)
-            if not j.max_jerk > 0:  # inf allowed: no jerk limit
-                raise ConfigError(f"joint {j.name!r}: max_jerk must be positive (or inf "
-                                  f"for none), got {j.max_jerk!r}", "max_jerk")
             self.lower[i], self.upper[i] = lo, hi
             self.max_velocity[i] = j.max_velocity
             self.max_acceleration[i] = j.max_acceleration
-            self.max_jerk[i] = j.max_jerk
+            jerk = JERK_PER_ACCELERATION * j.max_acceleration if j.max_jerk is None \
+                else j.max_jerk
+            if not (np.isfinite(jerk) and jerk > 0):
+                raise ConfigError(f"joint {j.name!r}: max jerk must be positive", "max_jerk")
+            self.max_jerk[i] = jerk
         self.tip = np.eye(4) if tip is None else np.asarray(tip, dtype=float)
         if self.tip.shape != (4, 4) or not np.all(np.isfinite(self.tip)):
             raise ConfigError("the tip transform must be a finite 4x4 matrix", "tip")

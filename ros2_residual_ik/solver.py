@@ -364,9 +364,13 @@ class Solver:
         hG = np.full(hist_n, np.nan) if hist_n else _HIST_EMPTY
         hS = np.full(hist_n, -1, dtype=np.int64) if hist_n else _HIST_EMPTY_I
         table = self._table
-        # In speed mode the start may be the seed table's sample nearest the target
-        # (seeds.plan); the first attempt runs in the same compiled call as the checks.
-        use_plan = table is not None and s.mode == "speed" and s.max_restarts != 0
+        # Without a seed, in speed mode, the start may be the seed table's sample nearest
+        # the target instead of mid-limits (seeds.plan). A given seed is always tried
+        # first: from it, a redundant arm stays on the branch and self-motion near the
+        # seed, as tracking needs. The first attempt runs in the same compiled call as the
+        # checks.
+        use_plan = (seed is None and table is not None and s.mode == "speed"
+                    and s.max_restarts != 0)
         nearest = np.empty(NEAREST, dtype=np.int64)
         Rt = np.empty((3, 3))
         pt = np.empty(3)

@@ -115,3 +115,31 @@ def test_restart_seeds_random_turns_the_table_off_and_is_validated(robots):
         assert_solution(robot, result.q, T)
     with pytest.raises(InvalidOptionError, match="restart_seeds"):
         Solver(robot, restart_seeds="nearest")
+
+
+def test_a_given_seed_is_tried_first_so_a_redundant_arm_stays_near_it(robots):
+    """seed_7dof from its home pose to a target ~1 rad away in joint space: the answer is
+    the solution on the self-motion near the seed (every joint within 0.5 rad of it), as
+    the node's teleop needs, not the one near the table's nearest sample."""
+    robot = robots["seed_7dof"]
+    home = np.array([0.1, 0.3, -0.4, 0.5, 0.2, -0.3, 0.1])
+    target = robot.fk(np.array([0.4, -0.2, 0.6, -0.3, 0.5, 0.15, -0.35]))
+    result = Solver(robot).solve(target, seed=home)
+    assert result.success and result.restarts == 0
+    assert_solution(robot, result.q, target)
+    assert np.max(np.abs(robot.joint_distance(home, result.q))) < 0.48
+
+
+def test_without_a_seed_the_nearest_sample_may_start(robots):
+    robot = robots["puma560"]
+    solver = Solver(robot, timeout=0.5)
+    rng = np.random.default_rng(7)
+    first = 0
+    for _ in range(40):
+        target = robot.fk(robot.random_q(rng))
+        result = solver.solve(target)
+        assert result.success
+        assert_solution(robot, result.q, target)
+        first += result.restarts == 0
+    # mid-limits alone converged on ~50 % of first attempts on puma560 (README)
+    assert first >= 28

@@ -20,7 +20,7 @@ from ros2_residual_ik import (
     solve,
 )
 from ros2_residual_ik.config import robot_from_parameters
-from ros2_residual_ik.robot import rpy_matrix, xyz_rpy_transform
+from ros2_residual_ik.robot import JERK_PER_ACCELERATION, rpy_matrix, xyz_rpy_transform
 from ros2_residual_ik.urdf import (
     DEFAULT_MAX_ACCELERATION,
     DEFAULT_MAX_VELOCITY,
@@ -567,7 +567,9 @@ def test_moveit_joint_limits_override_the_urdf(tmp_path):
     np.testing.assert_array_equal(robot.max_velocity, [0.8, 0.2, 4.0])  # j2: URDF's 0.2
     np.testing.assert_array_equal(robot.max_acceleration, [2.5, DEFAULT_MAX_ACCELERATION,
                                                            DEFAULT_MAX_ACCELERATION])
-    np.testing.assert_array_equal(robot.max_jerk, [30.0, np.inf, np.inf])
+    # j2, j3: no jerk limit known -> JERK_PER_ACCELERATION x their acceleration limit
+    default_jerk = JERK_PER_ACCELERATION * DEFAULT_MAX_ACCELERATION
+    np.testing.assert_array_equal(robot.max_jerk, [30.0, default_jerk, default_jerk])
     np.testing.assert_array_equal(robot.lower[:2], [-1.5, 0.1])
     np.testing.assert_array_equal(robot.upper[:2], [2.5, 0.3])
     assert not robot.limited[2]  # position limits do not apply to a continuous joint
@@ -587,7 +589,9 @@ def test_joint_limits_file_for_a_dh_robot_adds_jerk(tmp_path):
     robot = load_robot(os.path.join(CONFIG, "ur5.yaml"),
                        joint_limits_path=str(tmp_path / "limits.yaml"))
     dh = load_robot(os.path.join(CONFIG, "ur5.yaml"))
-    assert robot.max_jerk[0] == 9.0 and np.all(np.isinf(robot.max_jerk[1:]))
+    assert robot.max_jerk[0] == 9.0
+    np.testing.assert_array_equal(robot.max_jerk[1:],
+                                  JERK_PER_ACCELERATION * dh.max_acceleration[1:])
     np.testing.assert_array_equal(robot.max_velocity, dh.max_velocity)  # the arrays win
 
 
@@ -634,10 +638,11 @@ def test_moveit_map_under_robot_description_planning(tmp_path):
         assert load_robot(_urdf_robot_file(tmp_path, yaml_text=text)).max_velocity[0] == 0.6
 
 
-def test_robot_max_jerk_defaults_to_inf_and_is_checked():
-    robot = Robot([Joint("a", "revolute")])
-    assert robot.max_jerk[0] == np.inf
-    with pytest.raises(ConfigError, match="max_jerk must be positive"):
-        Robot([Joint("a", "revolute", max_jerk=0.0)])
+def test_robot_max_jerk_defaults_from_the_acceleration_and_is_checked():
+    robot = Robot([Joint("a", "revolute", max_acceleration=2.0)])
+    assert robot.max_jerk[0] == JERK_PER_ACCELERATION * 2.0
+    for bad in (0.0, np.inf):
+        with pytest.raises(ConfigError, match="max jerk must be positive"):
+            Robot([Joint("a", "revolute", max_jerk=bad)])
     with pytest.raises(ConfigError, match="max_velocity must be a finite positive"):
         Robot([Joint("a", "revolute", max_velocity=np.inf)])

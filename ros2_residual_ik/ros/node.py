@@ -11,9 +11,14 @@ Interfaces (names relative to the node's namespace):
                                without urdf_path / robot_description parameter)
   publishes  joint_trajectory  trajectory_msgs/JointTrajectory (for joint_trajectory_controller)
   publishes  ~/stats           std_msgs/String, JSON counters once a second
+  publishes  /diagnostics      diagnostic_msgs/DiagnosticArray, the node's health
+  publishes  ~/markers         visualization_msgs/MarkerArray (markers.enabled)
+  subscribes /tf, /tf_static   tf2_msgs/TFMessage (tf.enabled; tf2_ros when installed)
 
 The node is glue: parameters come from ``parameters``, message conversions from
-``conversions``, IK from ``Solver`` and motion from ``plan_motion``.
+``conversions``, IK from ``Solver``, motion from ``plan_motion``, target frames from
+``tf`` (the core's FrameBuffer), health from ``diagnostics`` and RViz markers from
+``markers``.
 """
 from __future__ import annotations
 
@@ -23,15 +28,18 @@ import os
 import sys
 import threading
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
@@ -39,21 +47,29 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from ros2_residual_ik_interfaces.srv import SolveIK
 
 from ..config import config_dirs, robot_from_parameters
 from ..errors import (ConfigError, IKError, InvalidOptionError, InvalidSeedError,
                       InvalidTargetError)
-from ..planning import PlanningError, plan_motion
+from ..frames import FrameTransformError
+from ..oracle import pose_errors
+from ..planning import CommandTimeline, PlanningError, plan_motion
 from ..robot import Robot
 from ..solver import MODES, Solver
-from . import parameters
+from ..trajectory import MotionState
+from . import diagnostics, parameters
 from .conversions import (fixed_frames_from_parameters, joint_trajectory, matrix_from_pose,
                           seed_from_joint_state, stamp_seconds)
+from .markers import answer_markers
+from .tf import create_transforms
 
 NODE_NAME = "residual_ik"
 Codes = SolveIK.Response
+CODE_NAMES = {getattr(Codes, n): n for n in dir(Codes)
+              if n.isupper() and isinstance(getattr(Codes, n), int)}
 
 # One mapping from the core's named errors to SolveIK error codes.
 ERROR_CODES = {InvalidTargetError: Codes.INVALID_GOAL_CONSTRAINTS,
@@ -78,48 +94,61 @@ def request_error(exc: IKError) -> RequestError:
 
 
 class JointStateCache:
-    """The latest position of every configured joint, merged from (possibly partial)
-    JointState messages, with the time each joint was last heard of."""
+    """The latest position (and velocity, when given) of every configured joint, merged
+    from (possibly partial) JointState messages, with the time each joint was last heard
+    of."""
 
     def __init__(self, joint_names):
         self.names = list(joint_names)
         self.index = {name: i for i, name in enumerate(self.names)}
         self.q = np.full(len(self.names), np.nan)
+        self.dq = np.zeros(len(self.names))
         self.stamp = np.full(len(self.names), -np.inf)
         self.lock = threading.Lock()
 
-    def update(self, names, positions, now) -> int:
+    def update(self, names, positions, now, velocities=()) -> int:
         """Merge one message; the number of configured joints it carried, -1 if bad."""
         if len(names) != len(positions):
             return -1
+        with_velocity = len(velocities) == len(names)
         hit = 0
         with self.lock:
-            for name, value in zip(names, positions):
+            for k, (name, value) in enumerate(zip(names, positions)):
                 i = self.index.get(name)
                 if i is not None and math.isfinite(value):
                     self.q[i] = value
+                    v = velocities[k] if with_velocity else 0.0
+                    self.dq[i] = v if math.isfinite(v) else 0.0
                     self.stamp[i] = now
                     hit += 1
         return hit
 
     def snapshot(self, now):
         """(q, age of the oldest joint [s], names never received)."""
+        q, _, age, missing = self.snapshot_with_velocity(now)
+        return q, age, missing
+
+    def snapshot_with_velocity(self, now):
+        """(q, dq, age of the oldest joint [s], names never received)."""
         with self.lock:
-            q = self.q.copy()
+            q, dq = self.q.copy(), self.dq.copy()
             oldest = float(np.min(self.stamp))
             missing = [self.names[i] for i in np.flatnonzero(~np.isfinite(self.stamp))]
-        return q, (now - oldest if not missing else math.inf), missing
+        return q, dq, (now - oldest if not missing else math.inf), missing
 
 
 class ResidualIKNode(Node):
     """Solves SolveIK requests and teleop targets with the residual-based IK core."""
+
+    MANAGED = False     # ManagedResidualIKNode: configured and activated by a manager
 
     def __init__(self, config_dirs=(), **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
         self._config_dirs = [Path(d) for d in config_dirs] + [
             Path(d) for d in _params_file_dirs(node_kwargs.get("cli_args") or [])]
         values = self._declare_parameters()
-        for spec in parameters.NODE_PARAMETERS + parameters.TRAJECTORY_PARAMETERS:
+        for spec in (parameters.NODE_PARAMETERS + parameters.INTERFACE_PARAMETERS
+                     + parameters.TRAJECTORY_PARAMETERS):
             error = spec.check(values[spec.name])
             if error:
                 raise ConfigError(error, spec.name)
@@ -130,12 +159,47 @@ class ResidualIKNode(Node):
         self._state: JointStateCache | None = None
         self._stats = dict.fromkeys(("service_calls", "targets_received", "targets_solved",
                                      "targets_superseded", "targets_stale", "targets_failed",
-                                     "trajectories_published"), 0)
+                                     "targets_unreachable", "targets_branch_jump",
+                                     "targets_approximate", "trajectories_published"), 0)
         self._stats_lock = threading.Lock()
-        self._last_goal = None          # end of the last published trajectory
-        self._motion_end = -math.inf    # monotonic time that trajectory ends
+        self._timeline = CommandTimeline()   # what the controller was last sent
         self.last_target_lag = None     # receive -> publish of the last teleop target [s]
+        self._fixed_frames: dict = {}
+        self._configured = False
+        self._transforms = None         # tf lookups (tf.enabled), made by _configure
+        self._inputs: list = []         # what _configure creates, _cleanup destroys
+        self._outputs: list = []        # what _activate creates, _deactivate destroys
+        self._state_group = MutuallyExclusiveCallbackGroup()
+        # Reentrant: requests are taken while one is being solved (the service worker
+        # orders them); a busy exclusive group made rclpy's executor spin on it.
+        self._service_group = ReentrantCallbackGroup()
+        self._service_worker = ThreadPoolExecutor(max_workers=1,
+                                                  thread_name_prefix="residual_ik_service")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # Health on /diagnostics, as diagnostic_updater publishes it; the answers of each
+        # period are kept for it (error code, solve time).
+        self._answers = deque(maxlen=100_000)
+        self._answers_lock = threading.Lock()
+        self._diagnostics = diagnostics.Reporter(self.get_fully_qualified_name())
+        self._diagnostics_time = time.monotonic()
+        self._outcome = None            # (target PoseStamped, q or None, code), not drawn
+        # Teleop targets are solved on a worker thread of their own: the subscription only
+        # files the latest target and wakes it, so a slow solve never holds up callbacks.
+        self._pending = None            # (PoseStamped, receive time) of the latest target
+        self._wake = threading.Condition()
+        self._stopping = False
+        self._worker = threading.Thread(target=self._teleop_work, name="residual_ik_teleop",
+                                        daemon=True)     # started by the first _activate
+        if not self.MANAGED:            # a managed node waits for configure and activate
+            self._configure()
+            self._activate()
 
+    # -- phases (a managed node's lifecycle transitions; a plain node runs both at once) ---
+    def _configure(self) -> None:
+        """Load the robot and the solver (warmed up), open the inputs (joint_states,
+        robot_description for a URDF robot without one, tf) and the publishers. Raises
+        ConfigError."""
+        values = self._values
         if values.get("kinematics") is None and values.get("robot_description"):
             values["kinematics"] = "urdf"
         is_urdf = values.get("kinematics") == "urdf"
@@ -144,38 +208,76 @@ class ResidualIKNode(Node):
             self._set_solver(self._build_solver(values))
         self._fixed_frames = fixed_frames_from_parameters(
             values.get("fixed_frames.names", []), values.get("fixed_frames.poses", []))
-
-        state_group = MutuallyExclusiveCallbackGroup()
-        # Reentrant: requests are taken while one is being solved (the service worker
-        # orders them); a busy exclusive group made rclpy's executor spin on it.
-        service_group = ReentrantCallbackGroup()
-        self.create_subscription(JointState, "joint_states", self._on_joint_state,
-                                 qos_profile_sensor_data, callback_group=state_group)
-        self.create_subscription(PoseStamped, "target_pose", self._on_target,
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT),
-                                 callback_group=MutuallyExclusiveCallbackGroup())
-        self._trajectory_pub = self.create_publisher(JointTrajectory, "joint_trajectory", 10)
-        self._stats_pub = self.create_publisher(String, "~/stats", 10)
-        self.create_timer(1.0, self._publish_stats, callback_group=state_group)
-        self._service_worker = ThreadPoolExecutor(max_workers=1,
-                                                  thread_name_prefix="residual_ik_service")
-        self.create_service(SolveIK, "solve_ik", self._on_solve, callback_group=service_group)
+        group = self._state_group
+        self._inputs.append(self.create_subscription(
+            JointState, "joint_states", self._on_joint_state, qos_profile_sensor_data,
+            callback_group=group))
         if is_urdf:
             latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                  reliability=ReliabilityPolicy.RELIABLE)
-            self.create_subscription(String, "robot_description", self._on_robot_description,
-                                     latched, callback_group=state_group)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        # Teleop targets are solved on a worker thread of their own: the subscription only
-        # files the latest target and wakes it, so a slow solve never holds up callbacks.
-        self._pending = None            # (PoseStamped, receive time) of the latest target
-        self._wake = threading.Condition()
-        self._stopping = False
-        self._worker = threading.Thread(target=self._teleop_work, name="residual_ik_teleop",
-                                        daemon=True)
-        self._worker.start()
+            self._inputs.append(self.create_subscription(
+                String, "robot_description", self._on_robot_description, latched,
+                callback_group=group))
+        # Publishers live from configure to cleanup; while inactive nothing publishes.
+        self._trajectory_pub = self.create_publisher(JointTrajectory, "joint_trajectory", 10)
+        self._stats_pub = self.create_publisher(String, "~/stats", 10)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._markers_pub = self.create_publisher(MarkerArray, "~/markers", 10)
+        self._inputs += [self._trajectory_pub, self._stats_pub, self._diagnostics_pub,
+                         self._markers_pub]
+        # Target frames: tf2_ros, or /tf + /tf_static into the core's FrameBuffer.
+        if values["tf.enabled"]:
+            self._transforms = create_transforms(self, values["tf.cache_time"], group)
+        self._configured = True
         if self._solver is None:
             self.get_logger().info("waiting for the URDF on robot_description")
+
+    def _activate(self) -> None:
+        """Open the service and the teleop input, and start the periodic outputs."""
+        if self._worker.ident is None:
+            self._worker.start()
+        group = self._state_group
+        self._outputs += [
+            self.create_timer(1.0, self._publish_stats, callback_group=group),
+            self.create_timer(self._values["diagnostics.period"], self._publish_diagnostics,
+                              callback_group=group),
+            # RViz markers of the latest answer, drawn at most 20 times a second
+            self.create_timer(0.05, self._publish_markers, callback_group=group),
+            self.create_subscription(
+                PoseStamped, "target_pose", self._on_target,
+                QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT),
+                callback_group=MutuallyExclusiveCallbackGroup()),
+            self.create_service(SolveIK, "solve_ik", self._on_solve,
+                                callback_group=self._service_group)]
+
+    def _deactivate(self) -> None:
+        """Close what _activate opened and drop a pending teleop target; the robot, the
+        solver and the joint state stay."""
+        with self._solve_lock:          # a solve in flight publishes first
+            for entity in self._outputs:
+                self._destroy(entity)
+            self._outputs.clear()
+            with self._wake:
+                self._pending = None
+            self._timeline.clear()
+
+    def _cleanup(self) -> None:
+        """Back to unconfigured: close the inputs and drop the robot and the state."""
+        self._deactivate()
+        with self._solve_lock:
+            for entity in self._inputs:
+                self._destroy(entity)
+            self._inputs.clear()
+            if self._transforms is not None:
+                self._transforms.close()
+                self._transforms = None
+            self._solver, self._state = None, None
+            self._configured = False
+
+    def _destroy(self, entity) -> None:
+        kind = type(entity).__name__
+        {"Publisher": self.destroy_publisher, "Subscription": self.destroy_subscription,
+         "Service": self.destroy_service, "Timer": self.destroy_timer}[kind](entity)
 
     @property
     def _robot(self) -> Robot | None:
@@ -223,8 +325,7 @@ class ResidualIKNode(Node):
         self.get_logger().info(f"solver ready in {time.monotonic() - t0:.1f} s")
         if self._robot is None or self._robot.joint_names != robot.joint_names:
             self._state = JointStateCache(robot.joint_names)
-        self._last_goal = None
-        self._motion_end = -math.inf
+        self._timeline.clear()
         self._solver = solver
         self.get_logger().info(f"robot {robot.name}: {robot.n} joints {robot.joint_names}, "
                                f"{robot.base_frame} -> {robot.tip_frame}")
@@ -247,6 +348,10 @@ class ResidualIKNode(Node):
             if error:
                 return SetParametersResult(successful=False, reason=error)
             values[p.name] = value
+        if not self._configured:        # a managed node checks them when configured
+            self._values = values
+            self._planning = parameters.planning_settings(values)
+            return SetParametersResult(successful=True)
         # A new Solver is the validation of the solver settings (and of a new URDF).
         try:
             if values.get("robot_description") != self._values.get("robot_description"):
@@ -270,13 +375,17 @@ class ResidualIKNode(Node):
     # -- inputs ---------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
         state = self._state
-        if state is not None and state.update(msg.name, msg.position, time.monotonic()) < 0:
+        if state is not None and state.update(msg.name, msg.position, time.monotonic(),
+                                              msg.velocity) < 0:
             self.get_logger().warning(
                 f"joint_states message with {len(msg.name)} names and {len(msg.position)} "
                 "positions ignored", throttle_duration_sec=5.0)
 
     def _current_state(self) -> np.ndarray:
-        q, age, missing = self._state.snapshot(time.monotonic())
+        return self._measured_state().position
+
+    def _measured_state(self) -> MotionState:
+        q, dq, age, missing = self._state.snapshot_with_velocity(time.monotonic())
         if missing:
             raise RequestError(Codes.INVALID_ROBOT_STATE,
                                f"no joint state yet for {missing} on joint_states; "
@@ -286,7 +395,7 @@ class ResidualIKNode(Node):
             raise RequestError(Codes.INVALID_ROBOT_STATE,
                                f"joint state is stale: {age:.3f} s old (joint_state_timeout "
                                f"{limit:g} s); publish joint_states or send a seed")
-        return q
+        return MotionState(q, dq, np.zeros_like(q))
 
     def _target(self, robot: Robot, msg: PoseStamped) -> tuple[np.ndarray, str]:
         """The target as a 4x4 in the base frame, and a note about its normalisation."""
@@ -296,19 +405,60 @@ class ResidualIKNode(Node):
             return T, note
         if frame in self._fixed_frames:
             return self._fixed_frames[frame] @ T, note
-        known = [robot.base_frame] + sorted(self._fixed_frames)
-        raise RequestError(Codes.FRAME_TRANSFORM_FAILURE,
-                           f"target frame {frame!r} is not the base frame; known frames: "
-                           f"{known} (no tf2 lookups)")
+        if self._transforms is None:
+            known = [robot.base_frame] + sorted(self._fixed_frames)
+            raise RequestError(Codes.FRAME_TRANSFORM_FAILURE,
+                               f"target frame {frame!r} is not the base frame or a fixed "
+                               f"frame ({known}), and tf lookups are off (tf.enabled)")
+        # The header stamp selects the time of the transform; 0 means the latest.
+        try:
+            base_from_frame = self._transforms.lookup(
+                robot.base_frame, frame, stamp_seconds(msg.header.stamp),
+                self._values["tf.transform_tolerance"])
+        except FrameTransformError as exc:
+            raise RequestError(Codes.FRAME_TRANSFORM_FAILURE, f"target frame {frame!r}: "
+                               f"{exc}") from None
+        return base_from_frame @ T, note
 
     # -- output ---------------------------------------------------------------------------
-    def _publish(self, robot: Robot, traj) -> JointTrajectory:
-        msg = joint_trajectory(robot.joint_names, traj, self._planning.sample_period)
+    def _now(self) -> int:
+        """The node's clock [ns] (ROS time: follows /clock with use_sim_time)."""
+        return self.get_clock().now().nanoseconds
+
+    def _takeover(self, now: int) -> int:
+        return now + int(round(self._planning.replan_lead * 1e9))
+
+    def _reference_state(self, now: int, takeover: int,
+                         seed: np.ndarray | None = None) -> MotionState:
+        """Where the controller's command will be at ``takeover``: on the running
+        trajectory, else at the end of the last one while joint_states agree with it,
+        else the measured state (with its velocities when joint_states carry them), else
+        a request's ``seed`` at rest."""
+        if self._timeline.running(now):
+            return self._timeline.state_at(takeover)
+        try:
+            measured = self._measured_state()
+        except RequestError:
+            if seed is None:
+                raise
+            return MotionState.at_rest(seed)
+        end = self._timeline.state_at(takeover)
+        if end is not None and np.max(np.abs(end.position - measured.position)) \
+                <= self._planning.state_tolerance:
+            return end
+        return measured
+
+    def _move(self, solver: Solver, target: np.ndarray, goal: np.ndarray, now: int,
+              takeover: int, reference: MotionState, **options) -> tuple:
+        """Plan from ``reference`` to ``goal`` and send it: the running trajectory until
+        ``takeover``, then the new motion, stamped ``now``. (plan, message)"""
+        plan = plan_motion(solver, reference, target, self._planning, goal=goal, **options)
+        traj = self._timeline.prefix(now, takeover, reference).then(plan.trajectory)
+        msg = joint_trajectory(solver.robot.joint_names, traj, now)
         self._trajectory_pub.publish(msg)
-        self._last_goal = traj.positions[-1].copy()
-        self._motion_end = time.monotonic() + traj.duration
+        self._timeline.sent(now, traj)
         self._count("trajectories_published")
-        return msg
+        return plan, msg
 
     def _count(self, key: str, k: int = 1) -> None:
         with self._stats_lock:
@@ -336,6 +486,8 @@ class ResidualIKNode(Node):
                 done.set_result(self._serve(request, response))
             except BaseException as exc:  # _serve answers every error; keep the waiter
                 done.set_exception(exc)
+            else:   # after the answer is handed over: bookkeeping off the critical path
+                self._answered(request.target, response)
         self._service_worker.submit(work)
         return await done
 
@@ -400,10 +552,13 @@ class ResidualIKNode(Node):
         message = result.message + (f"; {note}" if note else "")
         if request.publish_trajectory:
             with self._solve_lock:
-                plan = plan_motion(solver, seed, T, self._planning, goal=result.q, **options)
-                response.trajectory = self._publish(robot, plan.trajectory)
+                now = self._now()
+                takeover = self._takeover(now)
+                plan, response.trajectory = self._move(
+                    solver, T, result.q, now, takeover,
+                    self._reference_state(now, takeover, seed), **options)
             response.solution.position = plan.goal.tolist()
-            message += f"; trajectory of {plan.trajectory.duration:.3f} s published"
+            message += f"; motion of {plan.trajectory.duration:.3f} s published"
         response.success = True
         response.error_code = Codes.SUCCESS
         response.message = message
@@ -446,10 +601,12 @@ class ResidualIKNode(Node):
                 continue
             try:
                 try:
-                    self._follow(msg, received)
+                    q, code = self._follow(msg, received)
                 except IKError as exc:
                     raise request_error(exc) from None
+                self._outcome = (msg, q, code)
             except RequestError as exc:
+                self._outcome = (msg, None, exc.code)
                 self._count("targets_failed")
                 self.get_logger().warning(f"target_pose not followed: {exc}",
                                           throttle_duration_sec=1.0)
@@ -458,24 +615,107 @@ class ResidualIKNode(Node):
                 self.get_logger().error(f"target_pose failed unexpectedly: {exc!r}",
                                         throttle_duration_sec=1.0)
 
-    def _follow(self, msg: PoseStamped, received: float) -> None:
+    def _follow(self, msg: PoseStamped, received: float) -> tuple:
+        """Move to a teleop target from the commanded state, blending into the running
+        motion. A target without a solution keeps the last reachable goal; a solution on
+        another branch (a jump above trajectory.max_joint_jump) is refused.
+        (joints reached or tried, SolveIK code of the outcome)"""
         solver = self._solver
         if solver is None:
             raise RequestError(Codes.FAILURE, "no robot model yet")
         robot = solver.robot
         T, _ = self._target(robot, msg)
         with self._solve_lock:
-            moving = self._last_goal is not None and time.monotonic() < self._motion_end
-            start = self._last_goal if moving else self._current_state()
-            result = solver.solve(T, start)
-            if not result.success:
-                raise RequestError(Codes.NO_IK_SOLUTION,
-                                   f"no IK solution ({result.status.value}): "
-                                   f"{result.message}")
-            plan = plan_motion(solver, start, T, self._planning, goal=result.q)
-            self._publish(robot, plan.trajectory)
+            now = self._now()
+            takeover = self._takeover(now)
+            reference = self._reference_state(now, takeover)
+            result = solver.solve(T, robot.wrap(reference.position))
+            if not result.success and not self._approximate(result):
+                self._count("targets_unreachable")
+                self.get_logger().warning(
+                    f"target_pose unreachable ({result.message}); keeping the last "
+                    f"reachable goal", throttle_duration_sec=1.0)
+                return result.q.tolist(), Codes.NO_IK_SOLUTION
+            jump = np.abs(robot.joint_distance(reference.position, result.q))
+            j = int(np.argmax(jump))
+            if jump[j] > self._planning.max_joint_jump:
+                self._count("targets_branch_jump")
+                self.get_logger().warning(
+                    f"target_pose refused: its solution moves {robot.joint_names[j]} by "
+                    f"{jump[j]:.3g} (trajectory.max_joint_jump "
+                    f"{self._planning.max_joint_jump:g}); another branch",
+                    throttle_duration_sec=1.0)
+                return result.q.tolist(), Codes.PLANNING_FAILED
+            plan, _ = self._move(solver, T, result.q, now, takeover, reference)
         self.last_target_lag = time.monotonic() - received
         self._count("targets_solved")
+        return plan.goal.tolist(), Codes.SUCCESS
+
+    def _approximate(self, result) -> bool:
+        bound = self._values["teleop.approximate_max_error"]
+        ok = (self._values["teleop.approximate"] and result.position_error <= bound
+              and result.orientation_error <= bound)
+        if ok:
+            self._count("targets_approximate")
+        return ok
+
+    # -- diagnostics and markers ----------------------------------------------------------
+    def _answered(self, target: PoseStamped, response) -> None:
+        with self._answers_lock:
+            self._answers.append((int(response.error_code), float(response.solve_time)))
+        q = list(response.solution.position) or None
+        self._outcome = (target, q, int(response.error_code))
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        with self._answers_lock:
+            answers = list(self._answers)
+            self._answers.clear()
+        window = diagnostics.Window(now - self._diagnostics_time, answers)
+        self._diagnostics_time = now
+        robot = self._robot
+        state = self._state
+        if state is not None:
+            _, age, missing = state.snapshot(now)
+        else:
+            age, missing = math.inf, []
+        v = self._values
+        thresholds = diagnostics.Thresholds(
+            failure_ratio_warn=v["diagnostics.failure_ratio_warn"],
+            teleop_lag_warn=v["diagnostics.teleop_lag_warn"],
+            teleop_lag_error=v["diagnostics.teleop_lag_error"],
+            joint_state_timeout=v["joint_state_timeout"])
+        tf = self._transforms
+        frames = {"tf": tf.backend if tf is not None else "off (tf.enabled false)",
+                  "fixed frames": ", ".join(sorted(self._fixed_frames)),
+                  "tf frames": len(tf.frames()) if tf is not None else 0,
+                  "transform_tolerance [s]": v["tf.transform_tolerance"]}
+        msg = self._diagnostics.report(
+            stamp=self.get_clock().now().to_msg(),
+            hardware_id=v["diagnostics.hardware_id"] or (robot.name if robot else ""),
+            robot=robot, window=window, stats=self.stats(), joint_state=(age, missing),
+            lag=self.last_target_lag, thresholds=thresholds, frames=frames)
+        self._diagnostics_pub.publish(msg)
+
+    def _publish_markers(self) -> None:
+        outcome, self._outcome = self._outcome, None
+        robot = self._robot
+        if outcome is None or robot is None or not self._values["markers.enabled"]:
+            return
+        target_msg, q, code = outcome
+        try:
+            target, _ = self._target(robot, target_msg)
+        except (RequestError, IKError):
+            target = None
+        reached = robot.fk(np.asarray(q, dtype=float)) \
+            if q is not None and len(q) == robot.n else None
+        label = CODE_NAMES.get(code, str(code))
+        if target is not None and reached is not None:
+            dp, dr = pose_errors(target, reached)
+            label += f": {dp:.2g} m, {dr:.2g} rad"
+        self._markers_pub.publish(answer_markers(
+            robot.base_frame, self.get_clock().now().to_msg(), code, label, target, reached,
+            self._values["markers.scale"]))
 
     def destroy_node(self):
         with self._wake:
@@ -485,6 +725,52 @@ class ResidualIKNode(Node):
             self._worker.join(timeout=2.0)
         self._service_worker.shutdown(wait=False, cancel_futures=True)
         return super().destroy_node()
+
+
+class ManagedResidualIKNode(ResidualIKNode, LifecycleNode):
+    """The node as a managed (lifecycle) node, as Nav2's servers are. It starts
+    unconfigured; ``configure`` loads the robot and warms the solver up and opens the
+    inputs (joint_states, tf), ``activate`` opens solve_ik, target_pose and the periodic
+    outputs, ``deactivate`` closes those again (teleop stops, the robot and the joint
+    state stay), ``cleanup`` and ``shutdown`` drop the robot."""
+
+    MANAGED = True
+
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except IKError as exc:
+            self.get_logger().error(f"configure failed: {exc}")
+            self._cleanup()
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        self._activate()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._deactivate()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+
+def _managed(args) -> bool:
+    """``--lifecycle`` among the program's own arguments (before ``--ros-args``)."""
+    args = list(args)
+    own = args[:args.index("--ros-args")] if "--ros-args" in args else args
+    return "--lifecycle" in own
 
 
 def _params_file_dirs(args) -> list[str]:
@@ -500,8 +786,10 @@ def main(args=None) -> int:
         print(f"[{NODE_NAME}] cannot initialise ROS: {exc}", file=sys.stderr)
         return 2
     logger = rclpy.logging.get_logger(NODE_NAME)
+    argv = args if args is not None else sys.argv
+    kind = ManagedResidualIKNode if _managed(argv) else ResidualIKNode
     try:
-        node = ResidualIKNode(config_dirs=_params_file_dirs(args or sys.argv))
+        node = kind(config_dirs=_params_file_dirs(argv))
     except ConfigError as exc:
         logger.error(f"invalid configuration, not starting: {exc}")
         rclpy.try_shutdown()
@@ -517,6 +805,8 @@ def main(args=None) -> int:
     # it is faster than rclpy's MultiThreadedExecutor (bench/node_bench.py).
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    if kind.MANAGED:
+        logger.info("managed node: waiting for the configure and activate transitions")
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
