@@ -45,15 +45,17 @@ def target_defect(T):
 
 @njit(cache=True)
 def start(T, q, lower, upper, limited, clip_tol, origins, tip, axes, types, ws, w, rows,
-          kind, jacobian, step_rule, limit_rule, max_iter, refresh, params, table_q,
-          positions, rotations, weight, gate, swap_factor, use_plan, nearest, attempt, Rt,
-          pt, hist_G, hist_step):
+          kind, jacobian, step_rule, far_step_rule, limit_rule, max_iter, refresh, params,
+          table_q, positions, rotations, weight, gate, swap_factor, use_plan, search,
+          nearest, attempt, Rt, pt, hist_G, hist_step):
     """Checks, the start and (when ``attempt``) the first attempt.
 
     ``q`` is the seed, clipped and wrapped in place. Fills ``Rt``/``pt`` from ``T`` and, when
-    ``use_plan``, ``nearest`` (see ``seeds.plan``; a swapped start is
-    ``table_q[nearest[0]]``). Returns (code, value, swapped, q_out, outcome, iterations, G,
-    angle, perr): code OK, a target defect 1-4 with its value, or
+    ``use_plan``, ``nearest`` (see ``seeds.plan``, which searches the table only with
+    ``search``; a swapped start is ``table_q[nearest[0]]``). The first attempt uses
+    ``far_step_rule`` from a far seed it did not swap, ``step_rule`` otherwise. Returns
+    (code, value, swapped, q_out, outcome, iterations, G, angle, perr): code OK, a target
+    defect 1-4 with its value, or
     BAD_SEED with the joint index as value; q_out is the attempt's result (the start when
     no attempt ran, with outcome -1).
     """
@@ -74,16 +76,18 @@ def start(T, q, lower, upper, limited, clip_tol, origins, tip, axes, types, ws, 
         for b in range(3):
             Rt[a, b] = T[a, b]
     swapped = False
+    far = False
     q_start = q
     if use_plan:
-        swapped = plan(origins, tip, axes, types, ws, q, pt, Rt, positions, rotations,
-                       weight, gate, swap_factor, nearest)
+        far, swapped = plan(origins, tip, axes, types, ws, q, pt, Rt, positions, rotations,
+                            weight, gate, swap_factor, search, nearest)
         if swapped:
             q_start = table_q[nearest[0]].copy()
+    rule = far_step_rule if (far and not swapped) else step_rule
     if not attempt:
         return OK, 0.0, swapped, q_start, -1, 0, np.inf, np.inf, np.inf
     q_out, outcome, it, G, angle, perr = steps.solve_attempt(
         (origins, tip, axes, types, ws), Rt, pt, w, rows, kind, q_start, lower, upper,
-        limited, jacobian, step_rule, limit_rule, max_iter, refresh, params, hist_G,
+        limited, jacobian, rule, limit_rule, max_iter, refresh, params, hist_G,
         hist_step)
     return OK, 0.0, swapped, q_out, outcome, it, G, angle, perr

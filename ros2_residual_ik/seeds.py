@@ -99,21 +99,24 @@ def nearest(positions, rotations, pt, Rt, weight, out):
 
 @njit(cache=True)
 def plan(origins, tip, axes, types, ws, q_seed, pt, Rt, positions, rotations, weight, gate,
-         swap_factor, out):
-    """Where a speed-mode solve starts. Computes the seed's tip distance from the target
-    (with the caller's FK workspace ``ws``, from ``kinematics.workspace``);
-    when it is below ``gate`` (so far inside SWAP_FACTOR times any nearest sample's that
-    the table need not be searched) returns False with ``out[0] = -2`` (not searched).
-    Otherwise fills ``out`` with the nearest samples and returns whether the nearest is
-    ``swap_factor`` times nearer than the seed (then it is tried first)."""
+         swap_factor, search, out):
+    """Where a solve starts. Computes the seed's tip distance from the target (with the
+    caller's FK workspace ``ws``, from ``kinematics.workspace``). Returns (far, swap):
+
+    * below ``gate`` (SWAP_FACTOR times the smallest nearest-sample distance of the
+      table's probes) the seed is near: (False, False), ``out[0] = -2`` (not searched);
+    * otherwise it is far. With ``search`` the table is searched into ``out`` and swap
+      says whether the nearest sample is ``swap_factor`` times nearer than the seed (then
+      it goes first); without, ``out[0] = -2`` and swap is False.
+    """
     no_jacobian = np.empty((0, 0))  # fk_into leaves J alone without the Jacobian
     kinematics.fk_into(origins, tip, axes, types, q_seed, no_jacobian, False, False, ws)
     d_seed = pose_distance(ws[0, 3], ws[0, :3], pt, Rt, weight)
-    if d_seed <= gate:
+    if d_seed <= gate or not search:
         out[0] = -2
-        return False
+        return d_seed > gate, False
     d_near = nearest(positions, rotations, pt, Rt, weight, out)
-    return d_seed > swap_factor * d_near
+    return True, d_seed > swap_factor * d_near
 
 
 class SeedTable:

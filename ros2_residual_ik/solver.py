@@ -158,13 +158,17 @@ def validate(s, robot):
                                  "pairs Case 2 with the trust region or the line search")
 
 
-def step_rule(s, robot):
-    """``auto``: the line search (eqs. 27-30) for Case 1, measured fastest from every kind
-    of seed (README, "Speed from any seed"); the trust region (Steps 3-6) for Case 2, whose
-    objective it lowers further."""
+def step_rules(s, robot):
+    """(step rule of every attempt, of a first attempt from a far seed). ``auto``, Case 1:
+    the trust region (Steps 3-6) from a given seed far from the target, which it converges
+    from more often; the line search (eqs. 27-30) from near seeds, the seed table's samples
+    and random restarts, where it converges as often at a lower cost per iteration (README,
+    "Speed from any seed"). Case 2: the trust region, which lowers its objective further."""
     if s.step_rule == "auto":
-        return "trust_region" if use_partitioned(s, robot) else "line_search"
-    return s.step_rule
+        if use_partitioned(s, robot):
+            return "trust_region", "trust_region"
+        return "line_search", "trust_region"
+    return s.step_rule, s.step_rule
 
 
 def use_partitioned(s, robot):
@@ -245,7 +249,9 @@ class _Problem:
             raise InvalidOptionError("all residual weights are zero")
         self.kind = RESIDUALS[s.residual]
         self.jacobian = steps.JACOBIANS[s.jacobian]
-        self.step_rule = steps.STEP_RULES[step_rule(s, robot)]
+        rule, far_rule = step_rules(s, robot)
+        self.step_rule = steps.STEP_RULES[rule]
+        self.far_step_rule = steps.STEP_RULES[far_rule]
         self.limit_rule = steps.LIMIT_STRATEGIES[s.limit_strategy]
         p = np.empty(steps.N_PARAMS)
         tol = s.tolerance
@@ -364,13 +370,13 @@ class Solver:
         hG = np.full(hist_n, np.nan) if hist_n else _HIST_EMPTY
         hS = np.full(hist_n, -1, dtype=np.int64) if hist_n else _HIST_EMPTY_I
         table = self._table
+        # seeds.plan tells a far seed from a near one, for the first attempt's step rule.
         # Without a seed, in speed mode, the start may be the seed table's sample nearest
-        # the target instead of mid-limits (seeds.plan). A given seed is always tried
-        # first: from it, a redundant arm stays on the branch and self-motion near the
-        # seed, as tracking needs. The first attempt runs in the same compiled call as the
-        # checks.
-        use_plan = (seed is None and table is not None and s.mode == "speed"
-                    and s.max_restarts != 0)
+        # the target instead of mid-limits. A given seed is always tried first: from it, a
+        # redundant arm stays on the branch and self-motion near the seed, as tracking
+        # needs. The first attempt runs in the same compiled call as the checks.
+        use_plan = table is not None
+        search = seed is None and s.mode == "speed" and s.max_restarts != 0
         nearest = np.empty(NEAREST, dtype=np.int64)
         Rt = np.empty((3, 3))
         pt = np.empty(3)
@@ -380,17 +386,18 @@ class Solver:
         code, value, swapped, q, outcome, it, G, angle, perr = start(
             T, q_seed, robot.lower, robot.upper, robot.limited, s.seed_limit_tolerance,
             origins, tip, axes, types, ws, problem.w, problem.rows, problem.kind,
-            problem.jacobian, problem.step_rule, problem.limit_rule, s.max_iterations,
+            problem.jacobian, problem.step_rule, problem.far_step_rule, problem.limit_rule,
+            s.max_iterations,
             s.jacobian_refresh, problem.params, tq, tpos, trot,
             table.weight if table is not None else 0.0,
             table.gate if table is not None else 0.0,
-            table.swap_factor if table is not None else 0.0, use_plan, nearest,
+            table.swap_factor if table is not None else 0.0, use_plan, search, nearest,
             not problem.partitioned, Rt, pt, hG, hS)
         if code != OK:
             check_target(T)
             check_seed(robot, seed, s.seed_limit_tolerance)
             raise AssertionError(f"start() reported {code} but the checks passed")
-        if not use_plan or nearest[0] == -2:
+        if not search or nearest[0] == -2:
             nearest = None  # searched on the first restart, if there is one
         attempted = not problem.partitioned  # the first attempt ran in start()
         q_start = q

@@ -48,10 +48,11 @@ def test_the_table_is_reproducible_within_the_limits_and_its_poses_are_fk(robots
 def _plan(robot, q_seed, T):
     t = robot.seed_table
     out = np.empty(NEAREST, dtype=np.int64)
-    swap = plan(robot.origins, robot.tip, robot.axes, robot.types,
-                kinematics.workspace(robot.n), q_seed,
-                np.ascontiguousarray(T[:3, 3]), np.ascontiguousarray(T[:3, :3]),
-                t.positions, t.rotations, t.weight, t.gate, t.swap_factor, out)
+    far, swap = plan(robot.origins, robot.tip, robot.axes, robot.types,
+                     kinematics.workspace(robot.n), q_seed,
+                     np.ascontiguousarray(T[:3, 3]), np.ascontiguousarray(T[:3, :3]),
+                     t.positions, t.rotations, t.weight, t.gate, t.swap_factor, True, out)
+    assert far or not swap
     return swap, out
 
 
@@ -143,3 +144,22 @@ def test_without_a_seed_the_nearest_sample_may_start(robots):
         first += result.restarts == 0
     # mid-limits alone converged on ~50 % of first attempts on puma560 (README)
     assert first >= 28
+
+
+def test_auto_step_rule_takes_the_trust_region_from_a_far_seed_and_the_line_search_near(
+        robots):
+    """History step types tell the rules apart: the trust region's are newton, gradient
+    and dogleg steps, the line search's newton and line_search steps."""
+    robot = robots["ur5"]
+    solver = Solver(robot, history=True, max_restarts=0, timeout=0.5)
+    rng = np.random.default_rng(8)
+    seen = {"far": set(), "near": set()}
+    for _ in range(20):
+        q = robot.random_q(rng)
+        T = robot.fk(q)
+        far = solver.solve(T, seed=robot.mid)
+        near = solver.solve(T, seed=np.clip(q + 0.05, robot.lower, robot.upper))
+        seen["far"] |= {h["step"] for h in far.history if h["step"]}
+        seen["near"] |= {h["step"] for h in near.history if h["step"]}
+    assert seen["far"] <= {"newton", "gradient", "dogleg"} and seen["far"] - {"newton"}
+    assert seen["near"] <= {"newton", "line_search"}
