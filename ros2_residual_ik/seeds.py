@@ -9,9 +9,11 @@ configurations whose tip poses are nearest the target, in the distance
     |p - p_t|^2 + ROTATION_WEIGHT * reach^2 * |R - R_t|_F^2
 
 (``reach``: the largest tip distance from the base in the sample, so that both terms are
-lengths squared), then from random joint vectors. In speed mode a seed far from the target
-(``SWAP_FACTOR``) goes after the nearest sample. README, "Speed from any seed", has the
-measurements.
+lengths squared), then from random joint vectors. A solve without a seed, in speed mode,
+starts from the nearest sample when mid-limits is ``SWAP_FACTOR`` times farther; a given
+seed always goes first. ``plan`` also tells a far seed from a near one, for the first
+attempt's step rule. README, "Speed from any seed", has the measurements
+(bench/seed_profile.py).
 """
 from __future__ import annotations
 
@@ -20,23 +22,21 @@ from numba import njit
 
 from . import kinematics
 
-#: Samples per robot: the nearest of 2048 converged in 75-94 % of first attempts, of 1024
-#: in 69-94 %; the search over 2048 costs a few microseconds.
+#: Samples per robot: the nearest of 2048 converged on 82-93 % of first attempts on six
+#: arms, of 1024 1-3 points less often, of 4096 0-4 points more often for twice the
+#: search (``bench/seed_profile.py --tables``).
 DEFAULT_SIZE = 2048
-#: Weight of the rotation term (relative to reach^2); 0.01-0.05 measured alike, 0 worse.
+#: Weight of the rotation term (relative to reach^2); 0 (position only) converged less.
 ROTATION_WEIGHT = 0.05
 #: The samples are drawn from the middle ``SPREAD`` of each joint's range: the nearest
-#: sample then sits off the limits more often, and converged on the first attempt 82-91 %
-#: of the time on ur5, panda, tiago and puma560 from random seeds, against 74-80 % when
-#: drawn from the whole range (0.6 was worse on puma560, whose targets near a limit need
-#: a start near it).
+#: sample then sits off the limits more often (the whole range converged on 72-92 % of
+#: first attempts; 0.6 was worse on puma560, whose targets near a limit need a start
+#: near it).
 SPREAD = 0.8
 #: Nearest samples tried as restarts before random restarts take over.
 NEAREST = 4
-#: In speed mode a seed whose tip is more than this many times farther (in the table's
-#: distance) from the target than the nearest sample's is tried after that sample, not
-#: before. Measured on 7 arms: no "near" seed (the solution moved by up to 0.1 rad per
-#: joint) is ever that far, and 96-99 % of mid-limit and random seeds are.
+#: Without a seed, in speed mode, mid-limits is left for the nearest sample when its tip
+#: is more than this many times farther from the target (in the table's distance).
 SWAP_FACTOR = 4.0
 _RNG_SEED = 20260817  # the table is the same on every run
 
