@@ -3,6 +3,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+from numba import njit
 
 from . import kinematics
 from .errors import ConfigError, EmptyChainError, InvalidSeedError
@@ -16,6 +17,14 @@ JERK_PER_ACCELERATION = 20.0
 def wrap_angle(x):
     """Angles wrapped to (-pi, pi]: the shortest turn of a rotation by ``x``."""
     return np.pi - np.mod(np.pi - x, 2 * np.pi)
+
+
+@njit(cache=True)
+def _wrap_continuous(q, limited):
+    """In place: the joints that are not ``limited`` wrapped to (-pi, pi]."""
+    for i in range(q.shape[0]):
+        if not limited[i]:
+            q[i] = np.pi - np.mod(np.pi - q[i], 2.0 * np.pi)
 
 
 def rot_x(t):
@@ -135,9 +144,11 @@ class Robot:
             if lo > hi:
                 raise ConfigError(f"joint {j.name!r}: lower limit {lo} > upper limit {hi}",
                                   "lower_limits")
-            if not (j.max_velocity > 0 and j.max_acceleration > 0):
-                raise ConfigError(f"joint {j.name!r}: max velocity and acceleration must be "
-                                  "positive", "max_velocity")
+            for key, value in (("max_velocity", j.max_velocity),
+                               ("max_acceleration", j.max_acceleration)):
+                if not (np.isfinite(value) and value > 0):
+                    raise ConfigError(f"joint {j.name!r}: {key} must be a finite positive "
+                                      f"number, got {value!r}", key)
             self.lower[i], self.upper[i] = lo, hi
             self.max_velocity[i] = j.max_velocity
             self.max_acceleration[i] = j.max_acceleration
@@ -155,6 +166,20 @@ class Robot:
         self.mid = np.where(self.limited, 0.5 * (np.where(self.limited, self.lower, 0)
                                                  + np.where(self.limited, self.upper, 0)), 0.0)
         self._J = np.empty((6, n))
+        self._seed_table = None
+        # the box random_q draws from: the limits, (-pi, pi] for continuous joints
+        self._draw_low = np.where(self.limited, self.lower, -np.pi)
+        self._draw_span = np.where(self.limited, self.upper, np.pi) - self._draw_low
+
+    @property
+    def seed_table(self):
+        """Restart seeds from a coarse sampling of the workspace (``seeds.SeedTable``),
+        built on first use (a few milliseconds) and kept: it depends only on the chain and
+        the limits, which a Robot does not change."""
+        if self._seed_table is None:
+            from .seeds import SeedTable
+            self._seed_table = SeedTable(self)
+        return self._seed_table
 
     # -- description ---------------------------------------------------------------------
     @property
@@ -214,11 +239,14 @@ class Robot:
                     and np.all(q[lim] <= self.upper[lim] + tol))
 
     def wrap(self, q) -> np.ndarray:
-        """Continuous joints wrapped to (-pi, pi]; other joints unchanged."""
+        """Continuous joints wrapped to (-pi, pi]; other joints unchanged (a new array)."""
         q = np.array(q, dtype=float)
-        c = ~self.limited
-        if np.any(c):
-            q[c] = wrap_angle(q[c])
+        if self.has_continuous:
+            if q.ndim == 1 and q.shape[0] == self.n:
+                _wrap_continuous(q, self.limited)
+            else:
+                c = ~self.limited
+                q[..., c] = wrap_angle(q[..., c])
         return q
 
     def joint_distance(self, q_from, q_to) -> np.ndarray:
@@ -235,9 +263,7 @@ class Robot:
 
     def random_q(self, rng: np.random.Generator) -> np.ndarray:
         """Joint values uniform within the limits ((-pi, pi] for continuous joints)."""
-        lo = np.where(self.limited, self.lower, -np.pi)
-        hi = np.where(self.limited, self.upper, np.pi)
-        return rng.uniform(lo, hi)
+        return self._draw_low + self._draw_span * rng.random(self.n)
 
 
 def dh_chain(a, alpha, d, theta, joint_types, names, modified=False):

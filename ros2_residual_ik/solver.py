@@ -15,6 +15,7 @@ from .residuals import RESIDUALS, ROTVEC, residual
 from .robot import Robot
 
 MODES = ("speed", "distance", "objective")
+RESTART_SEEDS = ("table", "random")
 INVERSES = ("auto", "generalized", "partitioned")
 
 
@@ -56,7 +57,8 @@ class Settings:
     tolerance: float = 1e-5           # position [m] and orientation [rad] error bound
     timeout: float = 0.005            # wall-clock budget [s], restarts included
     epsilon: Optional[float] = None   # eq. 41 threshold on G; None: tolerance^2
-    residual: str = "xyz"             # eq. 7 | euler (eq. 5) | ypr (eq. 6) | rotvec
+    residual: str = "rotvec"          # rotvec (best measured) | xyz (eq. 7) | euler (eq. 5)
+    #                                   | ypr (eq. 6)
     jacobian: str = "analytic"        # Appendix I | numeric | broyden (eqs. 12-14)
     jacobian_refresh: int = 10        # Broyden: recompute the true Jacobian every m iterations
     step_rule: str = "trust_region"   # Steps 3-6 | line_search (27-30) | levenberg_marquardt
@@ -76,7 +78,9 @@ class Settings:
     nu0: float = 1e-2                 # Levenberg-Marquardt nu(0) (Appendix II)
     nu_factor: float = 10.0           # Appendix II's xi > 1
     max_iterations: int = 100         # per attempt
-    restarts: bool = True             # random restarts within the timeout
+    restarts: bool = True             # restarts within the timeout
+    restart_seeds: str = "table"      # table: the sampled poses nearest the target first
+    #                                   (seeds.py), then random | random: random only
     max_restarts: int = -1            # -1: as many as the timeout allows
     random_seed: Optional[int] = None
     seed_limit_tolerance: float = 1e-3  # seeds this close outside the limits are clipped
@@ -111,6 +115,7 @@ def validate(s, robot):
     _choice("step_rule", s.step_rule, tuple(steps.STEP_RULES))
     _choice("limit_strategy", s.limit_strategy, tuple(steps.LIMIT_STRATEGIES))
     _choice("mode", s.mode, MODES)
+    _choice("restart_seeds", s.restart_seeds, RESTART_SEEDS)
     _choice("inverse", s.inverse, INVERSES)
     for name in ("tolerance", "dstep", "dmax", "nu0", "xi"):
         v = getattr(s, name)
@@ -344,32 +349,71 @@ SELF_MOTION_SPREAD = 0.5
 SEED_SPREAD = 1.0
 
 
-def _restart_seed(robot, problem, best, restarts, rngs, mode, q_seed):
-    """The start of the next attempt (see SELF_MOTION_SPREAD): uniform in speed mode or
-    before anything converged; otherwise the cycle uniform, the best's neighbourhood,
-    (the seed's neighbourhood). The uniform starts come from their own stream ``rngs[0]``,
-    speed mode's, so distance and objective modes try every start speed mode would, in
-    the same order, and never return a worse answer given the restarts; the
-    neighbourhoods draw from ``rngs[1]``."""
-    uniform, local = rngs
-    lo = np.where(robot.limited, robot.lower, -np.inf)
-    hi = np.where(robot.limited, robot.upper, np.inf)
+class _Starts:
+    """Speed mode's restart starts, in order (README, "Speed from any seed"): ``first``
+    (mid-limits, when a table sample went before it), the seed table's samples whose tips
+    are nearest the target, then joint vectors uniform within the limits. Distance and
+    objective modes draw their "uniform" starts from here too, so they try every start
+    speed mode would, in the same order."""
+
+    def __init__(self, robot, table, Rt, pt, random_seed, first=None, nearest=None):
+        self.robot, self.table, self.Rt, self.pt = robot, table, Rt, pt
+        self.random_seed = random_seed
+        self.queue = [] if first is None else [first]
+        self.nearest = nearest     # table indices still to try; None: not searched yet
+        self._uniform = self._local = None
+
+    @property
+    def local(self) -> np.random.Generator:
+        """The modes' neighbourhood stream, apart from the uniform starts' stream."""
+        if self._local is None:
+            self._local = np.random.default_rng(
+                np.random.SeedSequence(self.random_seed).spawn(1)[0])
+        return self._local
+
+    def next(self) -> np.ndarray:
+        if self.queue:
+            return self.queue.pop(0)
+        if self.table is not None:
+            if self.nearest is None:
+                self.nearest = list(self.table.nearest(self.Rt, self.pt))
+            if self.nearest:
+                return self.table.q[self.nearest.pop(0)].copy()
+        if self._uniform is None:
+            # an unseeded solve draws from one generator per process: creating one costs
+            # tens of microseconds, more than an iteration
+            self._uniform = _UNSEEDED if self.random_seed is None \
+                else np.random.default_rng(self.random_seed)
+        return self.robot.random_q(self._uniform)
+
+
+_UNSEEDED = np.random.default_rng()
+
+
+def _restart_seed(robot, problem, best, restarts, starts, mode, q_seed):
+    """The start of the next attempt (see SELF_MOTION_SPREAD): ``starts.next()`` in speed
+    mode or before anything converged; otherwise the cycle uniform, the best's
+    neighbourhood, (the seed's neighbourhood). The neighbourhoods draw from their own
+    stream, so distance and objective modes never return a worse answer than speed mode
+    given the restarts."""
     cycle = 3 if mode == "distance" else 2
     k = restarts % cycle
     if mode == "speed" or k == 0:
-        return robot.random_q(uniform)
+        return starts.next()
+    lo = np.where(robot.limited, robot.lower, -np.inf)
+    hi = np.where(robot.limited, robot.upper, np.inf)
     if k == 1 and best is not None and robot.n > problem.rows.size:
         q_best = best[1][0]
         J = robot.jacobian(q_best)[problem.rows]
         _, _, Vt = np.linalg.svd(J)
         N = Vt[problem.rows.size:].T
-        return np.clip(q_best + N @ local.normal(0.0, SELF_MOTION_SPREAD, N.shape[1]),
+        return np.clip(q_best + N @ starts.local.normal(0.0, SELF_MOTION_SPREAD, N.shape[1]),
                        lo, hi)
     if k == 2:
         sigma = np.where(robot.limited, np.minimum(SEED_SPREAD, 0.25 * (hi - lo)),
                          SEED_SPREAD)
-        return np.clip(q_seed + local.normal(0.0, 1.0, robot.n) * sigma, lo, hi)
-    return robot.random_q(uniform)
+        return np.clip(q_seed + starts.local.normal(0.0, 1.0, robot.n) * sigma, lo, hi)
+    return starts.next()
 
 
 _HIST_EMPTY = np.empty(0)
@@ -387,6 +431,7 @@ class Solver:
         self.options = dict(options)
         self.settings = make_settings(robot, self.options)
         self._problem = _Problem(robot, self.settings)
+        self._table = robot.seed_table if self.settings.restart_seeds == "table" else None
         self._derived: dict = {}   # per-call overrides -> Solver, bounded
 
     def with_options(self, **overrides: Any) -> "Solver":
@@ -433,13 +478,16 @@ class Solver:
         Rt = np.ascontiguousarray(T[:3, :3])
         pt = np.ascontiguousarray(T[:3, 3])
         deadline = t0 + s.timeout      # kept by the kernels too (clock.monotonic)
-        rng = None
+        starts = _Starts(robot, self._table, Rt, pt, s.random_seed)
         hist_n = s.max_iterations + 1 if s.history else 0
         best = None        # (score, record) of the best converged solution
         fallback = None    # lowest-G attempt, returned when nothing converges
         iterations = 0
         restarts = 0
         q_start = q_seed
+        if seed is None and s.mode == "speed" and s.restarts and s.max_restarts != 0 \
+                and self._table is not None:
+            q_start = self._table.start_without_seed(Rt, pt, starts)
         last_outcome = None
         anytime = s.mode != "speed"
         polish = POLISH_ROUNDS if problem.partitioned else 0
@@ -501,11 +549,7 @@ class Solver:
                 break
             if time.perf_counter() >= deadline:
                 break
-            if rng is None:
-                streams = np.random.SeedSequence(s.random_seed).spawn(2)
-                rng = (np.random.default_rng(s.random_seed),
-                       np.random.default_rng(streams[1]))
-            q_start = _restart_seed(robot, problem, best, restarts, rng, s.mode, q_seed)
+            q_start = _restart_seed(robot, problem, best, restarts, starts, s.mode, q_seed)
             restarts += 1
         if best is not None:
             q, outcome, G, angle, perr, hist = best[1]

@@ -200,7 +200,10 @@ def assert_nothing_more_published(ik, before):
 
 
 def goal(robot):
-    return robot.fk(np.array([0.4, -0.2, 0.6, -0.3, 0.5, 0.2, -0.4]))
+    # joints 6 and 7 (which the solution from Q_HOME shares with this q) 0.45 from
+    # Q_HOME's: inside trajectory.max_joint_jump (0.5) by more than the solver's tolerance,
+    # so a teleop move to it is never refused by rounding
+    return robot.fk(np.array([0.4, -0.2, 0.6, -0.3, 0.5, 0.15, -0.35]))
 
 
 def assert_good_solution(robot, res, T, pos_tol=1e-4, rot_tol=1e-4):

@@ -189,12 +189,14 @@ def test_stamp_zero_uses_the_latest_transform(ik, tf):
     T_base = goal(robot)
     now = tf.node.get_clock().now().nanoseconds * 1e-9
     old_pose, new_pose = world_tool(now - 40.0), world_tool(now + 40.0)
-    tf.tf_pub.publish(TFMessage(transforms=[
-        transform_msg("world", "probe", old_pose, stamp_of(now - 0.2))]))
-    tf.tf_pub.publish(TFMessage(transforms=[
-        transform_msg("world", "probe", new_pose, stamp_of(now - 0.1))]))
 
     def both():
+        # sent again on every poll, as a broadcaster does: on a loaded machine one sample
+        # can be pushed out of the node's /tf queue by the 50 Hz tool frames
+        tf.tf_pub.publish(TFMessage(transforms=[
+            transform_msg("world", "probe", old_pose, stamp_of(now - 0.2))]))
+        tf.tf_pub.publish(TFMessage(transforms=[
+            transform_msg("world", "probe", new_pose, stamp_of(now - 0.1))]))
         try:
             ik.node._transforms.lookup("world", "probe", now - 0.2, 0.0)
             return np.allclose(ik.node._transforms.lookup("world", "probe", None, 0.0),

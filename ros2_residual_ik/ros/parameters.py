@@ -190,7 +190,8 @@ _SOLVER_TEXT = {
     "tolerance": "position [m] and orientation [rad] error bound",
     "timeout": "wall-clock budget of a solve [s], restarts included",
     "epsilon": "eq. 41 threshold on G (default tolerance^2)",
-    "residual": "orientation residual: xyz (eq. 7) | euler (eq. 5) | ypr (eq. 6) | rotvec",
+    "residual": "orientation residual: rotvec (default) | xyz (eq. 7) | euler (eq. 5) | "
+                "ypr (eq. 6)",
     "jacobian": "analytic (Appendix I) | numeric | broyden (eqs. 12-14)",
     "jacobian_refresh": "Broyden: recompute the true Jacobian every m iterations",
     "step_rule": "trust_region (Steps 3-6) | line_search (eqs. 27-30) | "
@@ -209,7 +210,8 @@ _SOLVER_TEXT = {
     "nu0": "Levenberg-Marquardt nu(0) (Appendix II)",
     "nu_factor": "Levenberg-Marquardt nu growth factor (Appendix II)",
     "max_iterations": "iterations per attempt",
-    "restarts": "random restarts within the timeout",
+    "restarts": "restarts within the timeout",
+    "restart_seeds": "table (the sampled poses nearest the target first) | random",
     "max_restarts": "restart limit (-1: as many as the timeout allows)",
     "random_seed": "seed of the restarts' random numbers",
     "seed_limit_tolerance": "seeds this close outside a limit are clipped",

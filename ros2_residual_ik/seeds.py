@@ -1,0 +1,139 @@
+"""Restart seeds from a coarse sampling of the workspace (beyond the paper).
+
+A random restart starts from a random joint vector, whose tip is usually far from the
+target; from there the iteration converges in well under half of the attempts on most
+arms. ``SeedTable`` samples ``size`` joint vectors uniformly within the middle ``SPREAD``
+of the limits, once per robot, and keeps their tip poses. Restarts start from the sampled
+configurations whose tip poses are nearest the target, in the distance
+
+    |p - p_t|^2 + ROTATION_WEIGHT * reach^2 * |R - R_t|_F^2
+
+(``reach``: the largest tip distance from the base in the sample, so that both terms are
+lengths squared), then from random joint vectors. A solve without a seed, in speed mode,
+starts from the nearest sample when mid-limits is ``SWAP_FACTOR`` times farther; a given
+seed always goes first. README, "Speed from any seed", has the measurements
+(bench/seed_profile.py).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from . import kinematics
+
+#: Samples per robot: the nearest of 2048 converged on 82-93 % of first attempts on six
+#: arms, of 1024 1-3 points less often, of 4096 0-4 points more often for twice the
+#: search (``bench/seed_profile.py --tables``).
+DEFAULT_SIZE = 2048
+#: Weight of the rotation term (relative to reach^2); 0 (position only) converged less.
+ROTATION_WEIGHT = 0.05
+#: The samples are drawn from the middle ``SPREAD`` of each joint's range: the nearest
+#: sample then sits off the limits more often (the whole range converged on 72-92 % of
+#: first attempts; 0.6 was worse on puma560, whose targets near a limit need a start
+#: near it).
+SPREAD = 0.8
+#: Nearest samples tried as restarts before random restarts take over.
+NEAREST = 4
+#: Without a seed, in speed mode, mid-limits is left for the nearest sample when its tip
+#: is more than this many times farther from the target (in the table's distance).
+SWAP_FACTOR = 4.0
+_RNG_SEED = 20260817  # the table is the same on every run
+
+
+@njit(cache=True)
+def _tip_poses(origins, tip, axes, types, qs, positions, rotations):
+    n = qs.shape[1]
+    J = np.empty((6, n))
+    ws = kinematics.workspace(n)
+    for k in range(qs.shape[0]):
+        kinematics.fk_into(origins, tip, axes, types, qs[k], J, False, False, ws)
+        for a in range(3):
+            positions[k, a] = ws[0, 3, a]
+            for b in range(3):
+                rotations[k, 3 * a + b] = ws[0, a, b]
+
+
+@njit(cache=True)
+def pose_distance(p, R, pt, Rt, weight):
+    """The table's distance between a pose (p, R) and the target (pt, Rt)."""
+    d = 0.0
+    for a in range(3):
+        d += (p[a] - pt[a]) ** 2
+    e = 0.0
+    for a in range(3):
+        for b in range(3):
+            e += (R[a, b] - Rt[a, b]) ** 2
+    return d + weight * e
+
+
+@njit(cache=True)
+def nearest(positions, rotations, pt, Rt, weight, out):
+    """Indices of the ``out.shape[0]`` samples nearest the target, nearest first, into
+    ``out``; returns the distance of the nearest."""
+    k_max = out.shape[0]
+    best = np.full(k_max, np.inf)
+    for a in range(k_max):
+        out[a] = -1
+    for k in range(positions.shape[0]):
+        d = (positions[k, 0] - pt[0]) ** 2 + (positions[k, 1] - pt[1]) ** 2 \
+            + (positions[k, 2] - pt[2]) ** 2
+        if d >= best[k_max - 1]:
+            continue  # the rotation term only adds
+        e = 0.0
+        for a in range(3):
+            for b in range(3):
+                e += (rotations[k, 3 * a + b] - Rt[a, b]) ** 2
+        d += weight * e
+        if d >= best[k_max - 1]:
+            continue
+        j = k_max - 1
+        while j > 0 and best[j - 1] > d:
+            best[j] = best[j - 1]
+            out[j] = out[j - 1]
+            j -= 1
+        best[j] = d
+        out[j] = k
+    return best[0]
+
+
+class SeedTable:
+    """``size`` joint vectors uniform within the robot's limits and their tip poses."""
+
+    def __init__(self, robot, size: int = DEFAULT_SIZE, spread: float = SPREAD) -> None:
+        rng = np.random.default_rng(_RNG_SEED)
+        lo = np.where(robot.limited, robot.lower, -np.pi)
+        hi = np.where(robot.limited, robot.upper, np.pi)
+        c, h = 0.5 * (lo + hi), 0.5 * (hi - lo) * spread
+        self.q = np.ascontiguousarray(rng.uniform(c - h, c + h, size=(size, robot.n)))
+        self.positions = np.empty((size, 3))
+        self.rotations = np.empty((size, 9))
+        _tip_poses(robot.origins, robot.tip, robot.axes, robot.types, self.q,
+                   self.positions, self.rotations)
+        reach = float(np.max(np.linalg.norm(self.positions, axis=1))) if size else 1.0
+        self.weight = ROTATION_WEIGHT * max(reach, 1e-3) ** 2
+        self.swap_factor = SWAP_FACTOR
+        self._mid = robot.mid.copy()
+        T = robot.fk(self._mid)
+        self._mid_p = np.ascontiguousarray(T[:3, 3])
+        self._mid_R = np.ascontiguousarray(T[:3, :3])
+
+    def nearest(self, Rt: np.ndarray, pt: np.ndarray, count: int = NEAREST) -> np.ndarray:
+        """Indices of the ``count`` samples whose tips are nearest the target."""
+        out = np.empty(count, dtype=np.int64)
+        nearest(self.positions, self.rotations, pt, Rt, self.weight, out)
+        return out[out >= 0]
+
+    def start_without_seed(self, Rt: np.ndarray, pt: np.ndarray, starts) -> np.ndarray:
+        """The first start of a solve given no seed: mid-limits, or the nearest sample when
+        mid-limits' tip is ``swap_factor`` times farther from the target (mid-limits then
+        goes next). Hands the searched samples to ``starts`` (solver._Starts)."""
+        out = np.empty(NEAREST, dtype=np.int64)
+        d_near = nearest(self.positions, self.rotations, pt, Rt, self.weight, out)
+        found = [int(k) for k in out if k >= 0]
+        d_mid = pose_distance(self._mid_p, self._mid_R, pt, Rt, self.weight)
+        if found and d_mid > self.swap_factor * d_near:
+            starts.queue.insert(0, self._mid.copy())
+            starts.nearest = found[1:]
+            return self.q[found[0]].copy()
+        starts.nearest = found
+        return self._mid.copy()

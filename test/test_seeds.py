@@ -1,0 +1,165 @@
+"""Restart seeds from a coarse sampling of the workspace (ros2_residual_ik.seeds): the
+nearest samples are found exactly, the table is reproducible, and the solver uses it
+without giving up the user's seed when that seed is near."""
+import numpy as np
+import pytest
+from conftest import assert_solution
+
+from ros2_residual_ik import Solver
+from ros2_residual_ik.seeds import NEAREST, SeedTable, nearest
+
+
+@pytest.fixture(scope="module")
+def panda(robots):
+    return robots["panda"]
+
+
+def brute_force(table, T, count):
+    d = np.sum((table.positions - T[:3, 3]) ** 2, axis=1) \
+        + table.weight * np.sum((table.rotations - T[:3, :3].reshape(-1)) ** 2, axis=1)
+    return np.argsort(d, kind="stable")[:count], np.sort(d)[0]
+
+
+def test_nearest_samples_match_a_brute_force_search(panda):
+    table = panda.seed_table
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        T = panda.fk(panda.random_q(rng))
+        out = np.empty(6, dtype=np.int64)
+        d0 = nearest(table.positions, table.rotations, np.ascontiguousarray(T[:3, 3]),
+                     np.ascontiguousarray(T[:3, :3]), table.weight, out)
+        expected, d_expected = brute_force(table, T, 6)
+        np.testing.assert_array_equal(out, expected)
+        assert d0 == pytest.approx(d_expected)
+
+
+def test_the_table_is_reproducible_within_the_limits_and_its_poses_are_fk(robots):
+    robot = robots["ur5"]
+    a, b = SeedTable(robot, size=300), SeedTable(robot, size=300)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert all(robot.within_limits(q) for q in a.q)
+    for k in (0, 17, 299):
+        T = robot.fk(a.q[k])
+        np.testing.assert_allclose(a.positions[k], T[:3, 3], atol=1e-12)
+        np.testing.assert_allclose(a.rotations[k], T[:3, :3].reshape(-1), atol=1e-12)
+    assert robot.seed_table is robot.seed_table  # built once per robot
+
+
+def test_restarts_start_from_the_nearest_samples_then_random(panda):
+    from ros2_residual_ik.solver import _Starts
+    table = panda.seed_table
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        T = panda.fk(panda.random_q(rng))
+        Rt, pt = np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])
+        starts = _Starts(panda, table, Rt, pt, random_seed=3)
+        order = brute_force(table, T, NEAREST)[0]
+        for k in order:
+            np.testing.assert_array_equal(starts.next(), table.q[k])
+        after = starts.next()   # uniform from the random stream
+        assert panda.within_limits(after) and not any(
+            np.array_equal(after, q) for q in table.q[order])
+    plain = _Starts(panda, None, Rt, pt, random_seed=3)
+    np.testing.assert_array_equal(plain.next(),
+                                  panda.random_q(np.random.default_rng(3)))
+
+
+def test_without_a_seed_a_far_mid_limits_goes_after_the_nearest_sample(panda):
+    from ros2_residual_ik.solver import _Starts
+    table = panda.seed_table
+    rng = np.random.default_rng(4)
+    swaps = 0
+    for _ in range(50):
+        T = panda.fk(panda.random_q(rng))
+        Rt, pt = np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])
+        starts = _Starts(panda, table, Rt, pt, random_seed=0)
+        first = table.start_without_seed(Rt, pt, starts)
+        order = brute_force(table, T, NEAREST)[0]
+        if np.array_equal(first, panda.mid):
+            np.testing.assert_array_equal(starts.next(), table.q[order[0]])
+        else:
+            swaps += 1
+            np.testing.assert_array_equal(first, table.q[order[0]])
+            np.testing.assert_array_equal(starts.next(), panda.mid)
+            np.testing.assert_array_equal(starts.next(), table.q[order[1]])
+    # random targets are rarely near mid-limits' tip
+    assert swaps >= 40
+    q = panda.mid + 0.01
+    T = panda.fk(q)
+    starts = _Starts(panda, table, np.ascontiguousarray(T[:3, :3]),
+                     np.ascontiguousarray(T[:3, 3]), random_seed=0)
+    np.testing.assert_array_equal(
+        table.start_without_seed(starts.Rt, starts.pt, starts), panda.mid)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "puma560"])
+def test_near_seeds_keep_their_branch(robots, name):
+    """Seeds within 0.1 rad per joint of a solution come back to (close to) that solution:
+    the table never takes their place."""
+    robot = robots[name]
+    solver = Solver(robot, timeout=0.5)
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        q = robot.random_q(rng)
+        T = robot.fk(q)
+        seed = np.clip(q + rng.uniform(-0.1, 0.1, robot.n), robot.lower, robot.upper)
+        result = solver.solve(T, seed=seed)
+        assert result.success and result.restarts == 0
+        assert_solution(robot, result.q, T)
+        assert np.max(np.abs(robot.joint_distance(q, result.q))) < 0.2
+
+
+@pytest.mark.parametrize("mode", ["speed", "distance"])
+def test_solves_from_far_seeds_converge_in_every_mode(robots, mode):
+    robot = robots["puma560"]
+    solver = Solver(robot, timeout=0.5 if mode == "speed" else 0.02, mode=mode)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        T = robot.fk(robot.random_q(rng))
+        result = solver.solve(T, seed=robot.random_q(rng))
+        assert result.success, result.message
+        assert_solution(robot, result.q, T)
+
+
+def test_restart_seeds_random_turns_the_table_off_and_is_validated(robots):
+    from ros2_residual_ik import InvalidOptionError
+    robot = robots["ur5"]
+    assert Solver(robot)._table is robot.seed_table
+    plain = Solver(robot, restart_seeds="random", timeout=0.5)
+    assert plain._table is None
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        T = robot.fk(robot.random_q(rng))
+        result = plain.solve(T, seed=robot.random_q(rng))
+        assert result.success
+        assert_solution(robot, result.q, T)
+    with pytest.raises(InvalidOptionError, match="restart_seeds"):
+        Solver(robot, restart_seeds="nearest")
+
+
+def test_a_given_seed_is_tried_first_so_a_redundant_arm_stays_near_it(robots):
+    """seed_7dof from its home pose to a target ~1 rad away in joint space: the answer is
+    the solution on the self-motion near the seed (every joint within 0.5 rad of it), as
+    the node's teleop needs, not the one near the table's nearest sample."""
+    robot = robots["seed_7dof"]
+    home = np.array([0.1, 0.3, -0.4, 0.5, 0.2, -0.3, 0.1])
+    target = robot.fk(np.array([0.4, -0.2, 0.6, -0.3, 0.5, 0.15, -0.35]))
+    result = Solver(robot).solve(target, seed=home)
+    assert result.success and result.restarts == 0
+    assert_solution(robot, result.q, target)
+    assert np.max(np.abs(robot.joint_distance(home, result.q))) < 0.48
+
+
+def test_without_a_seed_the_nearest_sample_may_start(robots):
+    robot = robots["puma560"]
+    solver = Solver(robot, timeout=0.5)
+    rng = np.random.default_rng(7)
+    first = 0
+    for _ in range(40):
+        target = robot.fk(robot.random_q(rng))
+        result = solver.solve(target)
+        assert result.success
+        assert_solution(robot, result.q, target)
+        first += result.restarts == 0
+    # mid-limits alone converged on ~50 % of first attempts on puma560 (README)
+    assert first >= 28
