@@ -187,3 +187,11 @@ def all_frames(origins, tip, axes, types, q):
     out[n, :3, 3] = pt
     out[n, 3, 3] = 1.0
     return out
+
+
+@njit(cache=True)
+def wrap_continuous(q, limited):
+    """In place: the joints that are not ``limited`` wrapped to (-pi, pi]."""
+    for i in range(q.shape[0]):
+        if not limited[i]:
+            q[i] = np.pi - np.mod(np.pi - q[i], 2.0 * np.pi)

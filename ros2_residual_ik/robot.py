@@ -3,7 +3,6 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-from numba import njit
 
 from . import kinematics
 from .errors import ConfigError, EmptyChainError, InvalidSeedError
@@ -17,14 +16,6 @@ JERK_PER_ACCELERATION = 20.0
 def wrap_angle(x):
     """Angles wrapped to (-pi, pi]: the shortest turn of a rotation by ``x``."""
     return np.pi - np.mod(np.pi - x, 2 * np.pi)
-
-
-@njit(cache=True)
-def _wrap_continuous(q, limited):
-    """In place: the joints that are not ``limited`` wrapped to (-pi, pi]."""
-    for i in range(q.shape[0]):
-        if not limited[i]:
-            q[i] = np.pi - np.mod(np.pi - q[i], 2.0 * np.pi)
 
 
 def rot_x(t):
@@ -243,7 +234,7 @@ class Robot:
         q = np.array(q, dtype=float)
         if self.has_continuous:
             if q.ndim == 1 and q.shape[0] == self.n:
-                _wrap_continuous(q, self.limited)
+                kinematics.wrap_continuous(q, self.limited)
             else:
                 c = ~self.limited
                 q[..., c] = wrap_angle(q[..., c])

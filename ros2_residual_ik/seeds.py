@@ -114,8 +114,8 @@ class SeedTable:
         self.swap_factor = SWAP_FACTOR
         self._mid = robot.mid.copy()
         T = robot.fk(self._mid)
-        self._mid_p = np.ascontiguousarray(T[:3, 3])
-        self._mid_R = np.ascontiguousarray(T[:3, :3])
+        self.mid_position = np.ascontiguousarray(T[:3, 3])
+        self.mid_rotation = np.ascontiguousarray(T[:3, :3])
 
     def nearest(self, Rt: np.ndarray, pt: np.ndarray, count: int = NEAREST) -> np.ndarray:
         """Indices of the ``count`` samples whose tips are nearest the target."""
@@ -130,7 +130,7 @@ class SeedTable:
         out = np.empty(NEAREST, dtype=np.int64)
         d_near = nearest(self.positions, self.rotations, pt, Rt, self.weight, out)
         found = [int(k) for k in out if k >= 0]
-        d_mid = pose_distance(self._mid_p, self._mid_R, pt, Rt, self.weight)
+        d_mid = pose_distance(self.mid_position, self.mid_rotation, pt, Rt, self.weight)
         if found and d_mid > self.swap_factor * d_near:
             starts.queue.insert(0, self._mid.copy())
             starts.nearest = found[1:]

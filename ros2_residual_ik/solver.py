@@ -6,9 +6,8 @@ from dataclasses import dataclass, fields
 from typing import Any, Optional
 
 import numpy as np
-from numba import njit
 
-from . import kinematics, steps
+from . import kinematics, speed_mode, steps
 from .errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTargetError
 from .objectives import Objective, make_objective
 from .residuals import RESIDUALS, ROTVEC, residual
@@ -160,6 +159,11 @@ def validate(s, robot):
         raise InvalidOptionError("inverse 'partitioned' (Case 2) minimises an objective at "
                                  "each step (eq. 21): give objective= M1, M2, M3, paper, "
                                  "manipulability or a {name: weight} dict")
+    v = s.random_seed
+    if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer))
+                          or not 0 <= v < 2 ** 32):
+        raise InvalidOptionError(f"random_seed must be an integer in [0, 2**32), or None, "
+                                 f"got {v!r}")
     if s.mode == "objective" and s.objective is None:
         raise InvalidOptionError("mode 'objective' needs an objective")
     objective = make_objective(s.objective, robot)     # refuses unknown names
@@ -190,32 +194,6 @@ def use_partitioned(s, robot):
     return s.inverse == "partitioned"
 
 
-@njit(cache=True)
-def _target_defect(T):
-    """0 for a rigid transform; else 1 NaN/inf, 2 bad last row, 3 non-orthonormal rotation
-    (with the largest |R^T R - I| entry), 4 a reflection."""
-    for i in range(4):
-        for j in range(4):
-            if not np.isfinite(T[i, j]):
-                return 1, 0.0
-    if abs(T[3, 0]) > 1e-9 or abs(T[3, 1]) > 1e-9 or abs(T[3, 2]) > 1e-9 \
-            or abs(T[3, 3] - 1.0) > 1e-9:
-        return 2, 0.0
-    err = 0.0
-    for i in range(3):
-        for j in range(3):
-            dot = T[0, i] * T[0, j] + T[1, i] * T[1, j] + T[2, i] * T[2, j]
-            err = max(err, abs(dot - (1.0 if i == j else 0.0)))
-    if err > 1e-6:
-        return 3, err
-    det = (T[0, 0] * (T[1, 1] * T[2, 2] - T[1, 2] * T[2, 1])
-           - T[0, 1] * (T[1, 0] * T[2, 2] - T[1, 2] * T[2, 0])
-           + T[0, 2] * (T[1, 0] * T[2, 1] - T[1, 1] * T[2, 0]))
-    if det < 0:
-        return 4, det
-    return 0, 0.0
-
-
 def check_target(T):
     """The target must be a finite 4x4 rigid transform with an orthonormal rotation."""
     try:
@@ -225,7 +203,7 @@ def check_target(T):
     if T.shape != (4, 4):
         raise InvalidTargetError(f"target must be a 4x4 homogeneous transform, got shape "
                                  f"{T.shape}")
-    code, value = _target_defect(T)
+    code, value = speed_mode.target_defect(T)
     if code == 1:
         raise InvalidTargetError("target contains NaN or inf")
     if code == 2:
@@ -238,19 +216,6 @@ def check_target(T):
     return T
 
 
-@njit(cache=True)
-def _clip_seed(q, lower, upper, limited, tol):
-    """Clip q into the limits in place; the index of a joint more than tol outside, or -1."""
-    for i in range(q.shape[0]):
-        if not np.isfinite(q[i]):
-            return i
-        if limited[i]:
-            if q[i] < lower[i] - tol or q[i] > upper[i] + tol:
-                return i
-            q[i] = min(max(q[i], lower[i]), upper[i])
-    return -1
-
-
 def check_seed(robot, seed, tol):
     if seed is None:
         return robot.mid.copy()
@@ -261,7 +226,7 @@ def check_seed(robot, seed, tol):
     if q.shape[0] != robot.n:
         raise InvalidSeedError(f"seed has {q.shape[0]} values; {robot.name} has {robot.n} "
                                f"joints {robot.joint_names}")
-    bad = _clip_seed(q, robot.lower, robot.upper, robot.limited, tol)
+    bad = speed_mode.clip_seed(q, robot.lower, robot.upper, robot.limited, tol)
     if bad >= 0:
         if not np.isfinite(q[bad]):
             raise InvalidSeedError(f"seed contains NaN or inf: {q.tolist()}")
@@ -361,7 +326,8 @@ class _Starts:
         self.random_seed = random_seed
         self.queue = [] if first is None else [first]
         self.nearest = nearest     # table indices still to try; None: not searched yet
-        self._uniform = self._local = None
+        self._seeded = False
+        self._local = None
 
     @property
     def local(self) -> np.random.Generator:
@@ -379,15 +345,10 @@ class _Starts:
                 self.nearest = list(self.table.nearest(self.Rt, self.pt))
             if self.nearest:
                 return self.table.q[self.nearest.pop(0)].copy()
-        if self._uniform is None:
-            # an unseeded solve draws from one generator per process: creating one costs
-            # tens of microseconds, more than an iteration
-            self._uniform = _UNSEEDED if self.random_seed is None \
-                else np.random.default_rng(self.random_seed)
-        return self.robot.random_q(self._uniform)
-
-
-_UNSEEDED = np.random.default_rng()
+        if not self._seeded and self.random_seed is not None:
+            speed_mode.seed_uniform(self.random_seed)
+        self._seeded = True     # the compiled speed-mode solve draws the same sequence
+        return speed_mode.draw_uniform(self.robot._draw_low, self.robot._draw_span)
 
 
 def _restart_seed(robot, problem, best, restarts, starts, mode, q_seed):
@@ -432,6 +393,7 @@ class Solver:
         self.settings = make_settings(robot, self.options)
         self._problem = _Problem(robot, self.settings)
         self._table = robot.seed_table if self.settings.restart_seeds == "table" else None
+        self._speed_args = self._speed_mode_arguments()
         self._derived: dict = {}   # per-call overrides -> Solver, bounded
 
     def with_options(self, **overrides: Any) -> "Solver":
@@ -451,6 +413,70 @@ class Solver:
                 self._derived.clear()
             self._derived[key] = solver
         return solver
+
+    def _speed_mode_arguments(self):
+        """The compiled speed-mode solve's fixed arguments, or None when this Solver needs
+        the Python loop: distance and objective modes, Case 2, per-axis tolerances,
+        history, a callable objective."""
+        robot, s, p = self.robot, self.settings, self._problem
+        if s.mode != "speed" or p.partitioned or p.tolerances is not None or s.history:
+            return None
+        t = self._table
+        empty = np.empty((0, 3))
+        table = (t.q, t.positions, t.rotations, t.weight, t.swap_factor, t.mid_position,
+                 t.mid_rotation) if t is not None else (
+            np.empty((0, robot.n)), empty, np.empty((0, 9)), 0.0, 0.0, np.zeros(3),
+            np.eye(3))
+        return (s.seed_limit_tolerance, p.chain, p.w, p.rows, p.kind, robot.lower,
+                robot.upper, robot.limited,
+                p.jacobian, p.step_rule, p.limit_rule, s.max_iterations, s.jacobian_refresh,
+            p.params, p.zw, robot.mid, robot.max_velocity, robot.max_acceleration) + table \
+            + (robot._draw_low, robot._draw_span,
+               (s.max_restarts if s.restarts else 0),
+               -1 if s.random_seed is None else int(s.random_seed))
+
+    def _solve_speed_mode(self, target, seed, t0):
+        """Speed mode in one compiled call (speed_mode.solve); the Python checks run only
+        to name a defect the compiled checks found."""
+        robot, s = self.robot, self.settings
+        # a C-contiguous float 4x4, so that no other layout compiles a second kernel
+        T = np.ascontiguousarray(target) if type(target) is np.ndarray \
+            and target.dtype == np.float64 and target.shape == (4, 4) \
+            else np.ascontiguousarray(check_target(target))
+        if seed is None:
+            q_seed = robot.mid.copy()
+        else:
+            try:
+                q_seed = np.array(seed, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                q_seed = None
+            if q_seed is None or q_seed.shape[0] != robot.n:
+                check_seed(robot, seed, s.seed_limit_tolerance)     # raises
+        # q_seed is clipped (and wrapped) in place
+        code, _, q, outcome, iterations, restarts, G, angle, perr = speed_mode.solve(
+            T, q_seed, seed is not None, *self._speed_args, t0 + s.timeout)
+        if code != speed_mode.OK:
+            check_target(T)
+            check_seed(robot, seed, s.seed_limit_tolerance)
+            raise AssertionError(f"speed_mode.solve reported {code}; the checks passed")
+        if outcome == steps.CONVERGED:
+            status = Status.CONVERGED
+            message = f"converged in {iterations} iterations, {restarts} restarts"
+        elif outcome == steps.DEADLINE or (
+                s.restarts and (s.max_restarts < 0 or restarts < s.max_restarts)):
+            status = Status.TIMEOUT
+            message = (f"no solution within the {s.timeout * 1e3:g} ms timeout "
+                       f"({restarts} restarts); best G = {G:.3g}")
+        else:
+            status = _OUTCOME[outcome]
+            message = f"{status.value} after {iterations} iterations; G = {G:.3g}"
+        objective = None
+        if self._problem.objective is not None:
+            objective = self._problem.objective(q, q_seed)
+        return IKResult(q=q, success=status is Status.CONVERGED, status=status,
+                        iterations=iterations, restarts=restarts, position_error=float(perr),
+                        orientation_error=float(angle), elapsed=time.perf_counter() - t0,
+                        objective=objective, message=message)
 
     def warmup(self) -> None:
         """Compile (or load from numba's cache) the kernels, so that the first timed solve
@@ -472,6 +498,8 @@ class Solver:
         return self._solve(target, seed, t0)
 
     def _solve(self, target, seed, t0):
+        if self._speed_args is not None:
+            return self._solve_speed_mode(target, seed, t0)
         robot, s, problem = self.robot, self.settings, self._problem
         T = check_target(target)
         q_seed = check_seed(robot, seed, s.seed_limit_tolerance)

@@ -198,7 +198,9 @@ def test_stamp_zero_uses_the_latest_transform(ik, tf):
         tf.tf_pub.publish(TFMessage(transforms=[
             transform_msg("world", "probe", new_pose, stamp_of(now - 0.1))]))
         try:
-            ik.node._transforms.lookup("world", "probe", now - 0.2, 0.0)
+            # between the two samples (at a sample's own stamp, the float round trip
+            # through sec/nanosec can land one ulp outside, and tolerance 0 refuses it)
+            ik.node._transforms.lookup("world", "probe", now - 0.15, 0.0)
             return np.allclose(ik.node._transforms.lookup("world", "probe", None, 0.0),
                                new_pose)
         except Exception:

@@ -59,9 +59,12 @@ def test_restarts_start_from_the_nearest_samples_then_random(panda):
         after = starts.next()   # uniform from the random stream
         assert panda.within_limits(after) and not any(
             np.array_equal(after, q) for q in table.q[order])
-    plain = _Starts(panda, None, Rt, pt, random_seed=3)
-    np.testing.assert_array_equal(plain.next(),
-                                  panda.random_q(np.random.default_rng(3)))
+    # without a table: uniform starts only, the same sequence for the same random_seed
+    a, b = _Starts(panda, None, Rt, pt, random_seed=3), _Starts(panda, None, Rt, pt, 3)
+    first = [a.next(), a.next()]
+    np.testing.assert_array_equal(first, [b.next(), b.next()])
+    assert all(panda.within_limits(q) for q in first)
+    assert not np.array_equal(first[0], first[1])
 
 
 def test_without_a_seed_a_far_mid_limits_goes_after_the_nearest_sample(panda):
@@ -163,3 +166,34 @@ def test_without_a_seed_the_nearest_sample_may_start(robots):
         first += result.restarts == 0
     # mid-limits alone converged on ~50 % of first attempts on puma560 (README)
     assert first >= 28
+
+
+def test_solves_in_parallel_threads_share_a_solver(robots):
+    """The compiled speed-mode solve runs without the GIL, so two threads can be inside it
+    at once with one Solver (a node's service workers): each must use its own scratch.
+    With random_seed fixed a solve is deterministic, so the threads' answers must be the
+    ones solved one at a time, bit for bit."""
+    import threading
+    robot = robots["panda"]
+    solver = Solver(robot, timeout=0.5, random_seed=7)
+    problems = []
+    rng = np.random.default_rng(9)
+    for _ in range(600):
+        q = robot.random_q(rng)
+        problems.append((robot.fk(q), robot.random_q(rng)))
+    alone = [solver.solve(T, seed=seed) for T, seed in problems]
+    answers = [None] * len(problems)
+
+    def work(part):
+        for k in range(part, len(problems), 2):
+            answers[k] = solver.solve(problems[k][0], seed=problems[k][1])
+
+    threads = [threading.Thread(target=work, args=(p,)) for p in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for (T, _), one, result in zip(problems, alone, answers):
+        assert result.success, result.message
+        assert_solution(robot, result.q, T)
+        np.testing.assert_array_equal(result.q, one.q)

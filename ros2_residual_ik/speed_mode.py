@@ -1,0 +1,167 @@
+"""A speed-mode solve in one compiled call (beyond the paper; README, "Speed from any
+seed").
+
+Speed mode returns the first solution, and most solves need one or two attempts. Done
+from Python, the checks of the target and the seed, the choice of each start and the
+restart loop cost more than an iteration of Section IV-D each time (12 us of a 15 us
+near-seed solve). ``solve`` runs all of them compiled: the target check, the seed clip,
+the start (the seed; without one, mid-limits or the seed table's nearest sample), the
+attempts (``steps.solve_attempt``, Case 1) and the restarts (the table's samples nearest
+the target, then uniform joint vectors) until one converges, the restarts run out or the
+deadline passes, without holding the GIL. ``solver.Solver`` takes this path in speed mode without Case 2,
+per-axis tolerances or history; every other solve runs its Python loop, which draws its
+uniform starts from the same generator (``seed_uniform``, ``draw_uniform``).
+"""
+import numpy as np
+from numba import njit
+
+from . import steps
+from .kinematics import workspace, wrap_continuous
+from .clock import monotonic
+from .seeds import NEAREST, nearest, pose_distance
+
+# what ``solve`` reports besides a finished solve: the Python checks then raise the
+# named error with its message
+OK, BAD_TARGET, BAD_SEED = 0, 1, 2
+
+
+@njit(cache=True)
+def target_defect(T):
+    """0 for a rigid transform; else 1 NaN/inf, 2 bad last row, 3 non-orthonormal rotation
+    (with the largest |R^T R - I| entry), 4 a reflection."""
+    for i in range(4):
+        for j in range(4):
+            if not np.isfinite(T[i, j]):
+                return 1, 0.0
+    if abs(T[3, 0]) > 1e-9 or abs(T[3, 1]) > 1e-9 or abs(T[3, 2]) > 1e-9 \
+            or abs(T[3, 3] - 1.0) > 1e-9:
+        return 2, 0.0
+    err = 0.0
+    for i in range(3):
+        for j in range(3):
+            dot = T[0, i] * T[0, j] + T[1, i] * T[1, j] + T[2, i] * T[2, j]
+            err = max(err, abs(dot - (1.0 if i == j else 0.0)))
+    if err > 1e-6:
+        return 3, err
+    det = (T[0, 0] * (T[1, 1] * T[2, 2] - T[1, 2] * T[2, 1])
+           - T[0, 1] * (T[1, 0] * T[2, 2] - T[1, 2] * T[2, 0])
+           + T[0, 2] * (T[1, 0] * T[2, 1] - T[1, 1] * T[2, 0]))
+    if det < 0:
+        return 4, det
+    return 0, 0.0
+
+
+@njit(cache=True)
+def clip_seed(q, lower, upper, limited, tol):
+    """Clip q into the limits in place; the index of a joint more than tol outside (or not
+    finite), or -1."""
+    for i in range(q.shape[0]):
+        if not np.isfinite(q[i]):
+            return i
+        if limited[i]:
+            if q[i] < lower[i] - tol or q[i] > upper[i] + tol:
+                return i
+            q[i] = min(max(q[i], lower[i]), upper[i])
+    return -1
+
+
+@njit(cache=True)
+def seed_uniform(random_seed):
+    """Seed the generator of the uniform starts (numba's, one per thread)."""
+    np.random.seed(random_seed)
+
+
+@njit(cache=True)
+def draw_uniform(low, span):
+    """A joint vector uniform in the box [low, low + span]."""
+    q = np.empty(low.shape[0])
+    for i in range(low.shape[0]):
+        q[i] = low[i] + span[i] * np.random.random()
+    return q
+
+
+@njit(cache=True, nogil=True)
+def solve(T, q, seed_given, seed_tol, chain, w, rows, kind, lower, upper, limited,
+          jacobian, step_rule, limit_rule, max_iter, refresh, params, zw, mid, vmax, amax,
+          table_q, table_p, table_R, table_weight, swap_factor, mid_p, mid_R, draw_low,
+          draw_span, max_restarts, random_seed, deadline):
+    """A speed-mode solve of target ``T`` from ``q`` (the seed when ``seed_given``, which
+    is clipped in place; else mid-limits). ``max_restarts`` -1 restarts until the
+    deadline; ``random_seed`` -1 leaves the generator as it is. An empty table
+    (``table_q`` of 0 rows) leaves only uniform restarts.
+
+    Returns (code, detail, q, outcome, iterations, restarts, G, angle, perr): ``code`` OK,
+    or BAD_TARGET / BAD_SEED with nothing solved (``detail``: the bad joint's index). On
+    OK, ``q`` is the converged solution, or the attempt of lowest G, with continuous
+    joints wrapped; ``outcome`` is the last attempt's (steps.CONVERGED on success).
+    """
+    code, _ = target_defect(T)
+    if code != 0:
+        return BAD_TARGET, code, q, steps.LOCAL_MINIMUM, 0, 0, np.inf, np.inf, np.inf
+    n = q.shape[0]
+    # the solve runs without the GIL (a node's other threads go on meanwhile, and its
+    # workers solve in parallel), so it gets its own FK scratch instead of the chain's
+    origins, tip, axes, types, _ = chain
+    chain = (origins, tip, axes, types, workspace(n))
+    if seed_given:
+        bad = clip_seed(q, lower, upper, limited, seed_tol)
+        if bad >= 0:
+            return BAD_SEED, bad, q, steps.LOCAL_MINIMUM, 0, 0, np.inf, np.inf, np.inf
+        wrap_continuous(q, limited)
+    Rt = np.ascontiguousarray(T[:3, :3])
+    pt = np.ascontiguousarray(T[:3, 3])
+    no_hist_G = np.empty(0)
+    no_hist_S = np.empty(0, dtype=np.int64)
+    q_seed = q.copy()
+    # the table's samples nearest the target, searched when a restart first needs them
+    near = np.full(NEAREST, -1, dtype=np.int64)
+    searched = False
+    next_near = 0
+    mid_after = False     # mid-limits goes first among the restarts
+    q_start = q
+    if not seed_given and max_restarts != 0 and table_q.shape[0] > 0:
+        d_near = nearest(table_p, table_R, pt, Rt, table_weight, near)
+        searched = True
+        d_mid = pose_distance(mid_p, mid_R, pt, Rt, table_weight)
+        if near[0] >= 0 and d_mid > swap_factor * d_near:
+            q_start = table_q[near[0]].copy()
+            next_near = 1
+            mid_after = True
+    seeded = False
+    iterations = 0
+    restarts = 0
+    q_best = q.copy()
+    G_best, angle_best, perr_best = np.inf, np.inf, np.inf
+    outcome = steps.LOCAL_MINIMUM
+    while True:
+        qa, outcome, it, G, angle, perr, _ = steps.solve_attempt(
+            chain, Rt, pt, w, rows, kind, q_start, lower, upper, limited, jacobian,
+            step_rule, limit_rule, max_iter, refresh, params, no_hist_G, no_hist_S,
+            steps.NO_CASE2, zw, q_seed, mid, vmax, amax, 0, deadline)
+        iterations += it
+        if outcome == steps.CONVERGED:
+            wrap_continuous(qa, limited)
+            return OK, 0, qa, outcome, iterations, restarts, G, angle, perr
+        if G < G_best:
+            q_best[:] = qa
+            G_best, angle_best, perr_best = G, angle, perr
+        if 0 <= max_restarts <= restarts or monotonic() >= deadline:
+            break
+        restarts += 1
+        if mid_after:
+            mid_after = False
+            q_start = mid.copy()
+            continue
+        if table_q.shape[0] > 0 and not searched:
+            nearest(table_p, table_R, pt, Rt, table_weight, near)
+            searched = True
+        if next_near < NEAREST and near[next_near] >= 0:
+            q_start = table_q[near[next_near]].copy()
+            next_near += 1
+            continue
+        if not seeded and random_seed >= 0:
+            seed_uniform(random_seed)
+        seeded = True
+        q_start = draw_uniform(draw_low, draw_span)
+    wrap_continuous(q_best, limited)
+    return OK, 0, q_best, outcome, iterations, restarts, G_best, angle_best, perr_best
