@@ -8,9 +8,10 @@ near-seed solve). ``solve`` runs all of them compiled: the target check, the see
 the start (the seed; without one, mid-limits or the seed table's nearest sample), the
 attempts (``steps.solve_attempt``, Case 1) and the restarts (the table's samples nearest
 the target, then uniform joint vectors) until one converges, the restarts run out or the
-deadline passes, without holding the GIL. ``solver.Solver`` takes this path in speed mode without Case 2,
-per-axis tolerances or history; every other solve runs its Python loop, which draws its
-uniform starts from the same generator (``seed_uniform``, ``draw_uniform``).
+deadline passes, without holding the GIL. ``solver.Solver`` takes this path in speed mode
+without Case 2, per-axis tolerances or history; every other solve runs its Python loop,
+which draws its uniform starts from the same generator (``seed_uniform``,
+``draw_uniform``).
 """
 import numpy as np
 from numba import njit
