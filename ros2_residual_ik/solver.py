@@ -77,6 +77,9 @@ class Settings:
     nu0: float = 1e-2                 # Levenberg-Marquardt nu(0) (Appendix II)
     nu_factor: float = 10.0           # Appendix II's xi > 1
     max_iterations: int = 100         # per attempt
+    stall_window: int = 4             # an attempt that has not halved G in this many
+    #                                   iterations stops as a local minimum (8 before:
+    #                                   README, "Speed from any seed")
     restarts: bool = True             # restarts within the timeout
     restart_seeds: str = "table"      # table: the sampled poses nearest the target first
     #                                   (seeds.py), then random | random: random only
@@ -134,6 +137,11 @@ def validate(s, robot):
                                  "every m iterations) must be an integer >= 1")
     if not (isinstance(s.max_iterations, int) and s.max_iterations > 0):
         raise InvalidOptionError("max_iterations must be a positive integer")
+    if isinstance(s.stall_window, bool) or not isinstance(s.stall_window, int) \
+            or s.stall_window < 1:
+        raise InvalidOptionError(f"stall_window (iterations an attempt may go without "
+                                 f"halving G) must be an integer >= 1, got "
+                                 f"{s.stall_window!r}")
     if s.epsilon is not None and not s.epsilon > 0:
         raise InvalidOptionError("epsilon must be > 0")
     for name in ("weights", "tolerances"):
@@ -273,6 +281,7 @@ class _Problem:
         p[steps.P_NU0] = s.nu0
         p[steps.P_NU_FACTOR] = s.nu_factor
         p[steps.P_H] = 1e-7
+        p[steps.P_STALL] = s.stall_window
         p[steps.P_AXES] = 0.0 if s.tolerances is None else 1.0
         if s.tolerances is not None:
             p[steps.P_AXIS_TOL:steps.P_AXIS_TOL + 6] = np.asarray(s.tolerances, float) * w

@@ -57,7 +57,8 @@ STEP_NAMES = ("newton", "gradient", "dogleg", "levenberg_marquardt", "line_searc
 # bounds P_AXIS_TOL..P_AXIS_TOL+5 on |r_i| replace the norm tolerances
 (P_EPS, P_TOL_POS, P_TOL_ROT, P_DSTEP, P_DMAX, P_BETA, P_XI, P_NU0, P_NU_FACTOR, P_H,
  P_AXES, P_AXIS_TOL) = range(12)
-N_PARAMS = P_AXIS_TOL + 6
+P_STALL = P_AXIS_TOL + 6     # the stall test's window of iterations (``stalled``)
+N_PARAMS = P_STALL + 1
 
 
 @njit(cache=True)
@@ -515,7 +516,6 @@ def converged(G, angle, perr, r, params):
     return G < params[P_EPS] and perr <= params[P_TOL_POS] and angle <= params[P_TOL_ROT]
 
 
-STALL_WINDOW = 8
 # Case 2 polishing: a round that lowers Z by less than POLISH_GAIN (relative), or does not
 # converge again, halves the next self-motion step; after POLISH_HALVINGS of those it stops
 POLISH_GAIN = 1e-6
@@ -523,10 +523,10 @@ POLISH_HALVINGS = 2
 
 
 @njit(cache=True)
-def stalled(k, G, G_window):
-    """Beyond the paper: a run that has not halved G over the last STALL_WINDOW iterations
-    is treated like a local minimum, so that a random restart gets the time instead."""
-    return k > 0 and k % STALL_WINDOW == 0 and G > 0.5 * G_window
+def stalled(k, G, G_window, window):
+    """Beyond the paper: a run that has not halved G over the last ``window`` iterations
+    is treated like a local minimum, so that a restart gets the time instead."""
+    return k > 0 and k % window == 0 and G > 0.5 * G_window
 
 
 @njit(cache=True)
@@ -582,6 +582,7 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
     delta = -1.0
     nu = params[P_NU0]
     xi = params[P_XI]
+    window = max(1, int(params[P_STALL]))
     G_window = G
     fresh = True
     box = params[P_DMAX]
@@ -614,10 +615,10 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
                 outcome = DEADLINE
                 break
             failed = False
-            if stalled(k, G, G_window):
+            if stalled(k, G, G_window, window):
                 failed = True
             else:
-                if k % STALL_WINDOW == 0:
+                if k % window == 0:
                     G_window = G
                 g = jt_r(J, r)
                 g_norm = 2.0 * np.sqrt(np.sum(g * g))  # |g| of eq. 33

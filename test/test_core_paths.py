@@ -246,12 +246,12 @@ def test_a_joint_on_its_limit_pushed_outward_is_held():
 
 
 def test_stall_and_local_minimum_tests_with_hand_values():
-    """Stall: at every 8th iteration, G not halved since the last check. Eq. 34:
+    """Stall: at every window-th iteration, G not halved since the last check. Eq. 34:
     G >= xi |g| means a local minimum."""
-    from ros2_residual_ik.steps import STALL_WINDOW, local_minimum, stalled
-    assert STALL_WINDOW == 8
-    assert stalled(8, 0.6, 1.0) and not stalled(8, 0.4, 1.0)
-    assert not stalled(7, 0.9, 1.0) and not stalled(0, 1.0, 1.0)
+    from ros2_residual_ik.steps import local_minimum, stalled
+    assert stalled(8, 0.6, 1.0, 8) and not stalled(8, 0.4, 1.0, 8)
+    assert not stalled(7, 0.9, 1.0, 8) and not stalled(0, 1.0, 1.0, 8)
+    assert stalled(6, 0.9, 1.0, 6) and not stalled(8, 0.9, 1.0, 6)
     assert local_minimum(1.0, 0.05, 20.0) and not local_minimum(1.0, 0.06, 20.0)
 
 

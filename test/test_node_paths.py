@@ -31,11 +31,12 @@ def context(ros_context):
     return ros_context
 
 
-def overrides(path, drop=()):
-    """A parameter file's parameters as overrides, for a namespaced node (the file's top
-    key names the root namespace's node)."""
-    return [Parameter(k, value=v) for k, v in read_parameter_file(path).items()
-            if k not in drop]
+def overrides(path, drop=(), **extra):
+    """A parameter file's parameters (without ``drop``, plus ``extra``) as overrides, for a
+    namespaced node (the file's top key names the root namespace's node)."""
+    values = {k: v for k, v in read_parameter_file(path).items() if k not in drop}
+    values.update(extra)
+    return [Parameter(k, value=v) for k, v in values.items()]
 
 
 @pytest.fixture(scope="module")
@@ -71,6 +72,43 @@ def test_failure_until_the_urdf_arrives_on_robot_description(context):
         res = h.call(request_for(T, seed=q + 0.05, publish_trajectory=True))
         assert_good_solution(reference, res, T)
         check_controller_rules(reference, res.trajectory, T)
+    finally:
+        h.close()
+
+
+def test_a_urdf_without_velocity_limits_is_taken_and_warned_in_the_node_log(context,
+                                                                             monkeypatch):
+    """velocity="0" on every joint (common in URDFs written for kinematics, e.g. rtb-data's
+    puma560): the node builds the robot, says so in its own log (not on stderr), and
+    solves; the answer is right by FK for the same URDF."""
+    import re
+    import warnings
+
+    with open(os.path.join(ROOT, "config", "urdf", "ur5.urdf"), encoding="utf-8") as f:
+        text = re.sub(r'velocity="[^"]*"', 'velocity="0"', f.read())
+    h = Harness(context, namespace="/novelocity", parameter_overrides=overrides(
+        URDF_CONFIG, drop=("urdf_path",), robot_description=text))
+    try:
+        logged = []
+
+        class Log:
+            def warning(self, msg, **kw):
+                logged.append(msg)
+
+            def info(self, msg, **kw):
+                pass
+
+        monkeypatch.setattr(h.node, "get_logger", lambda: Log())
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")      # nothing escapes to Python's warnings
+            solver = h.node._build_solver(dict(h.node._values))
+        assert any("velocity" in m and "shoulder_pan_joint" in m for m in logged), logged
+        assert solver.robot.max_velocity.min() > 0
+        monkeypatch.undo()
+        reference = load_robot(URDF_CONFIG)
+        q = np.array([0.3, -1.2, 1.0, -0.8, 1.1, 0.2])
+        T = reference.fk(q)
+        assert_good_solution(reference, h.call(request_for(T, seed=q + 0.05)), T)
     finally:
         h.close()
 

@@ -32,6 +32,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from collections import deque
 from pathlib import Path
 
@@ -59,6 +60,7 @@ from ..errors import (ConfigError, IKError, InvalidOptionError, InvalidSeedError
                       InvalidTargetError)
 from ..frames import FrameTransformError
 from ..oracle import pose_errors
+from ..urdf import URDFWarning
 from ..planning import CommandTimeline, PlanningError, plan_motion
 from ..robot import Robot
 from ..solver import MODES, Solver, check_seed
@@ -369,7 +371,16 @@ class ResidualIKNode(Node):
                 if (d / rel).exists():
                     base_dir = str(d)
                     break
-        robot = robot_from_parameters(values, base_dir)
+        # what a URDF lacks but IK does not need (a velocity of 0, no effort) is a warning
+        # in the node's log, where ROS users look, not on stderr
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", URDFWarning)
+            robot = robot_from_parameters(values, base_dir)
+        for w in caught:
+            if issubclass(w.category, URDFWarning):
+                self.get_logger().warning(f"robot model: {w.message}")
+            else:
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
         try:
             return Solver(robot, **parameters.solver_options(values))
         except (InvalidOptionError, TypeError) as exc:

@@ -210,6 +210,7 @@ _SOLVER_TEXT = {
     "nu0": "Levenberg-Marquardt nu(0) (Appendix II)",
     "nu_factor": "Levenberg-Marquardt nu growth factor (Appendix II)",
     "max_iterations": "iterations per attempt",
+    "stall_window": "an attempt that has not halved G in this many iterations stops",
     "restarts": "restarts within the timeout",
     "restart_seeds": "table (the sampled poses nearest the target first) | random",
     "max_restarts": "restart limit (-1: as many as the timeout allows)",
