@@ -431,18 +431,22 @@ class Solver:
         if s.mode != "speed" or p.partitioned or p.tolerances is not None or s.history:
             return None
         t = self._table
-        empty = np.empty((0, 3))
-        table = (t.q, t.positions, t.rotations, t.weight, t.swap_factor, t.mid_position,
-                 t.mid_rotation) if t is not None else (
-            np.empty((0, robot.n)), empty, np.empty((0, 9)), 0.0, 0.0, np.zeros(3),
-            np.eye(3))
-        return (s.seed_limit_tolerance, p.chain, p.w, p.rows, p.kind, robot.lower,
-                robot.upper, robot.limited,
-                p.jacobian, p.step_rule, p.limit_rule, s.max_iterations, s.jacobian_refresh,
-            p.params, p.zw, robot.mid, robot.max_velocity, robot.max_acceleration) + table \
-            + (robot._draw_low, robot._draw_span,
-               (s.max_restarts if s.restarts else 0),
-               -1 if s.random_seed is None else int(s.random_seed))
+        if t is not None:
+            table = (t.q, t.positions, t.rotations)
+            weight, swap, mid_p, mid_R = t.weight, t.swap_factor, t.mid_position, \
+                t.mid_rotation
+        else:
+            table = (np.empty((0, robot.n)), np.empty((0, 3)), np.empty((0, 9)))
+            weight, swap, mid_p, mid_R = 0.0, 0.0, np.zeros(3), np.eye(3)
+        fixed_f, fixed_i = speed_mode.pack(
+            s.seed_limit_tolerance, p.w, p.rows, p.kind, robot.lower, robot.upper,
+            p.jacobian, p.step_rule, p.limit_rule, s.max_iterations, s.jacobian_refresh,
+            p.params, p.zw, robot.mid, robot.max_velocity, robot.max_acceleration, weight,
+            swap, mid_p, mid_R, robot._draw_low, robot._draw_span,
+            s.max_restarts if s.restarts else 0,
+            -1 if s.random_seed is None else int(s.random_seed))
+        origins, tip, axes, types, _ = p.chain
+        return (fixed_f, fixed_i, robot.limited, origins, tip, axes, types) + table
 
     def _solve_speed_mode(self, target, seed, t0):
         """Speed mode in one compiled call (speed_mode.solve); the Python checks run only
@@ -463,7 +467,7 @@ class Solver:
                 check_seed(robot, seed, s.seed_limit_tolerance)     # raises
         # q_seed is clipped (and wrapped) in place
         code, _, q, outcome, iterations, restarts, G, angle, perr = speed_mode.solve(
-            T, q_seed, seed is not None, *self._speed_args, t0 + s.timeout)
+            T, q_seed, seed is not None, t0 + s.timeout, *self._speed_args)
         if code != speed_mode.OK:
             check_target(T)
             check_seed(robot, seed, s.seed_limit_tolerance)

@@ -81,15 +81,48 @@ def draw_uniform(low, span):
     return q
 
 
+def pack(seed_tol, w, rows, kind, lower, upper, jacobian, step_rule, limit_rule, max_iter,
+         refresh, params, zw, mid, vmax, amax, table_weight, swap_factor, mid_p, mid_R,
+         draw_low, draw_span, max_restarts, random_seed):
+    """The fixed numbers of ``solve`` in one float and one integer array: a compiled call
+    pays ~60 ns per argument, and these were 28 of them (``unpack`` reads them back)."""
+    f = np.concatenate([[seed_tol, table_weight, swap_factor], mid_p, np.ravel(mid_R), w,
+                        params, zw, mid, vmax, amax, lower, upper, draw_low, draw_span])
+    i = np.concatenate([[kind, jacobian, step_rule, limit_rule, max_iter, refresh,
+                         max_restarts, random_seed, params.shape[0], zw.shape[0],
+                         rows.shape[0]], rows]).astype(np.int64)
+    return np.ascontiguousarray(f, dtype=np.float64), np.ascontiguousarray(i)
+
+
+@njit(cache=True)
+def unpack(f, i, n):
+    """``pack``'s arrays as views, in its order."""
+    n_params, n_zw, m = i[8], i[9], i[10]
+    k = 15
+    w = f[k:k + 6]
+    k += 6
+    params = f[k:k + n_params]
+    k += n_params
+    zw = f[k:k + n_zw]
+    k += n_zw
+    mid, vmax, amax = f[k:k + n], f[k + n:k + 2 * n], f[k + 2 * n:k + 3 * n]
+    k += 3 * n
+    lower, upper = f[k:k + n], f[k + n:k + 2 * n]
+    k += 2 * n
+    draw_low, draw_span = f[k:k + n], f[k + n:k + 2 * n]
+    return (f[0], f[1], f[2], f[3:6], f[6:15].reshape((3, 3)), w, params, zw, mid, vmax,
+            amax, lower, upper, draw_low, draw_span, i[11:11 + m])
+
+
 @njit(cache=True, nogil=True)
-def solve(T, q, seed_given, seed_tol, chain, w, rows, kind, lower, upper, limited,
-          jacobian, step_rule, limit_rule, max_iter, refresh, params, zw, mid, vmax, amax,
-          table_q, table_p, table_R, table_weight, swap_factor, mid_p, mid_R, draw_low,
-          draw_span, max_restarts, random_seed, deadline):
+def solve(T, q, seed_given, deadline, fixed_f, fixed_i, limited, origins, tip, axes, types,
+          table_q, table_p, table_R):
     """A speed-mode solve of target ``T`` from ``q`` (the seed when ``seed_given``, which
-    is clipped in place; else mid-limits). ``max_restarts`` -1 restarts until the
-    deadline; ``random_seed`` -1 leaves the generator as it is. An empty table
-    (``table_q`` of 0 rows) leaves only uniform restarts.
+    is clipped in place; else mid-limits), until ``deadline``. ``fixed_f``/``fixed_i``:
+    the solver's fixed numbers (``pack``); the chain (origins, tip, axes, types) and
+    ``limited`` as in Robot; the seed table's samples and their tip poses (0 rows: only
+    uniform restarts). In ``fixed_i``, max_restarts -1 restarts until the deadline and
+    random_seed -1 leaves the generator as it is.
 
     Returns (code, detail, q, outcome, iterations, restarts, G, angle, perr): ``code`` OK,
     or BAD_TARGET / BAD_SEED with nothing solved (``detail``: the bad joint's index). On
@@ -100,9 +133,13 @@ def solve(T, q, seed_given, seed_tol, chain, w, rows, kind, lower, upper, limite
     if code != 0:
         return BAD_TARGET, code, q, steps.LOCAL_MINIMUM, 0, 0, np.inf, np.inf, np.inf
     n = q.shape[0]
+    (seed_tol, table_weight, swap_factor, mid_p, mid_R, w, params, zw, mid, vmax, amax,
+     lower, upper, draw_low, draw_span, rows) = unpack(fixed_f, fixed_i, n)
+    kind, jacobian, step_rule, limit_rule = fixed_i[0], fixed_i[1], fixed_i[2], fixed_i[3]
+    max_iter, refresh, max_restarts, random_seed = fixed_i[4], fixed_i[5], fixed_i[6], \
+        fixed_i[7]
     # the solve runs without the GIL (a node's other threads go on meanwhile, and its
-    # workers solve in parallel), so it gets its own FK scratch instead of the chain's
-    origins, tip, axes, types, _ = chain
+    # workers solve in parallel), so it has its own FK scratch
     chain = (origins, tip, axes, types, workspace(n))
     if seed_given:
         bad = clip_seed(q, lower, upper, limited, seed_tol)
