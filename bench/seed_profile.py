@@ -49,10 +49,8 @@ def profile(name, n, seed=11):
     robot, _, _ = resolve_robot(name)
     solver = Solver(robot)
     solver.warmup()
-    # one attempt each, with the default's step rules: the trust region from a far given
-    # seed (random, mid), the line search from a table sample (as restarts use it)
+    # one attempt each, with the defaults
     single = solver.with_options(max_restarts=0)
-    single_ls = solver.with_options(max_restarts=0, step_rule="line_search")
     table = robot.seed_table
     qs, targets = sample_problems(robot, n, seed)
     rng = np.random.default_rng(seed)
@@ -66,7 +64,7 @@ def profile(name, n, seed=11):
     iterations, seconds = 0, 0.0
     for kind, start in starts.items():
         conv, it_ok, it_fail = 0, [], []
-        one = single_ls if kind == "table" else single
+        one = single
         for i, T in enumerate(targets):
             t0 = time.perf_counter()
             r = one.solve(T, seed=start(i, T))
@@ -100,7 +98,7 @@ def table_variants(name, n, variants, seed=11):
     (size, spread, rotation weight): {variant: fraction converged}."""
     from ros2_residual_ik import seeds
     robot, _, _ = resolve_robot(name)
-    single = Solver(robot, max_restarts=0, step_rule="line_search")
+    single = Solver(robot, max_restarts=0)
     single.warmup()
     _, targets = sample_problems(robot, n, seed)
     out = {}
