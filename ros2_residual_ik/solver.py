@@ -458,6 +458,9 @@ class Solver:
             else np.ascontiguousarray(check_target(target))
         if seed is None:
             q_seed = robot.mid.copy()
+        elif type(seed) is np.ndarray and seed.shape == robot.mid.shape \
+                and seed.dtype == np.float64:
+            q_seed = seed.copy()
         else:
             try:
                 q_seed = np.array(seed, dtype=float).reshape(-1)

@@ -380,6 +380,18 @@ def initial_radius(J, g, params):
 
 
 @njit(cache=True)
+def model_residual2(J, r, qn, q):
+    """|r - J (qn - q)|^2, the linear model's G at the trial point, without temporaries."""
+    acc = 0.0
+    for i in range(J.shape[0]):
+        e = r[i]
+        for j in range(J.shape[1]):
+            e -= J[i, j] * (qn[j] - q[j])
+        acc += e * e
+    return acc
+
+
+@njit(cache=True)
 def trust_region_step(chain, q, d_nr, r, J, G, delta, Rt, pt, w, kind, lower, upper,
                       limited, limit_rule, params, qn, rn, Jn, want_jn):
     """Steps 3-6 for one iteration. Returns (accepted, G_new, angle, perr, delta, step type).
@@ -397,15 +409,18 @@ def trust_region_step(chain, q, d_nr, r, J, G, delta, Rt, pt, w, kind, lower, up
     Jg = j_d(J, g)
     Jg2 = np.sum(Jg * Jg)
     while True:
-        d, kind_of_step = dogleg(d_nr, g, Jg2, delta)
+        d, kind_of_step = dogleg(d_nr, g, Jg2, delta)     # a new array
         if limit_rule == SHRINK:
             # eq. 23: shorten the step so that every joint stays within its limits
-            d = d * limit_fraction(q, d, lower, upper, limited)
+            t = limit_fraction(q, d, lower, upper, limited)
+            if t < 1.0:
+                for i in range(d.shape[0]):
+                    d[i] *= t
         apply_step(q, d, lower, upper, limited, CLAMP, qn)
         Gn, angle, perr = evaluate(chain, qn, Rt, pt, w, kind, rn, Jn, want_jn)
         if Gn < G:
             dlen = np.sqrt(np.sum(d * d))
-            pred = G - np.sum((r - j_d(J, qn - q)) ** 2)
+            pred = G - model_residual2(J, r, qn, q)
             if kind_of_step != STEP_NEWTON and pred > 0 and G - Gn >= 0.75 * pred \
                     and dlen >= 0.99 * delta:
                 delta = min(2.0 * delta, dmax)
