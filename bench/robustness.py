@@ -58,6 +58,7 @@ import numpy as np  # noqa: E402
 
 from ros2_residual_ik.oracle import check_solution, limit_excess, pose_matrix  # noqa: E402
 from ros2_residual_ik.solver import MODES  # noqa: E402
+from ros2_residual_ik.ros.guard import RATE_SLACK  # noqa: E402
 
 CONFIG = os.path.join(ROOT, "config", "panda.yaml")
 TABLE = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]       # fixed frame `table`: x y z qx qy qz qw
@@ -212,9 +213,9 @@ def trajectory_problems(robot, msg) -> list:
     if not msg.points:
         return ["no points"]
     last_t = -1.0
-    # Ruckig's profiles meet the limits to its own numeric precision (seen: 3e-8 above)
-    vmax = robot.max_velocity * (1 + 1e-6)
-    amax = robot.max_acceleration * (1 + 1e-6)
+    # the node's own last guard's allowance (ros2_residual_ik/ros/guard.py, RATE_SLACK)
+    vmax = robot.max_velocity * (1 + RATE_SLACK)
+    amax = robot.max_acceleration * (1 + RATE_SLACK)
     for k, point in enumerate(msg.points):
         t = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
         q, v, a = (np.array(x, dtype=float) for x in (point.positions, point.velocities,

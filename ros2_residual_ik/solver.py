@@ -489,10 +489,10 @@ class Solver:
         objective = None
         if self._problem.objective is not None:
             objective = self._problem.objective(q, q_seed)
-        return IKResult(q=q, success=status is Status.CONVERGED, status=status,
-                        iterations=iterations, restarts=restarts, position_error=float(perr),
-                        orientation_error=float(angle), elapsed=time.perf_counter() - t0,
-                        objective=objective, message=message)
+        # positional: the fields' order (a keyword call costs ~0.2 us more)
+        return IKResult(q, status is Status.CONVERGED, status, iterations, restarts,
+                        float(perr), float(angle), time.perf_counter() - t0, objective,
+                        message)
 
     def warmup(self) -> None:
         """Compile (or load from numba's cache) the kernels, so that the first timed solve
@@ -511,6 +511,8 @@ class Solver:
         t0 = time.perf_counter()
         if overrides:
             return self.with_options(**overrides)._solve(target, seed, t0)
+        if self._speed_args is not None:
+            return self._solve_speed_mode(target, seed, t0)
         return self._solve(target, seed, t0)
 
     def _solve(self, target, seed, t0):

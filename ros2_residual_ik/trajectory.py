@@ -24,6 +24,13 @@ KNOT_MERGE = 1e-6   # [s] phase boundaries closer than this are one knot
 # [s] longest segment between knots: a phase boundary moved onto a whole nanosecond
 # bends the quintic across its segment by ~ jerk step x 0.5 ns x length^2 / 100.
 MAX_SEGMENT = 0.05
+# [s] segments shorter than this (Ruckig's short phases) are read inside by constant jerk
+# from the knots' accelerations, not by the quintic: over a segment of length h the
+# quintic turns the positions' float error into ~60 eps |p| / h^2 of acceleration, which
+# at h ~ 1 us put a commanded state 5e-5 over the acceleration limit (found by
+# test_fuzz), and the next motion started there. On a constant-jerk segment both are the
+# same cubic.
+TINY_SEGMENT = 1e-4
 # A path is timed with this share of the acceleration and jerk limits: the controller's
 # quintics between its samples are not in the bound.
 PATH_MARGIN = 0.9
@@ -120,6 +127,12 @@ class Trajectory:
                                self.accelerations[k].copy())
         k = int(np.searchsorted(times, t, side="right")) - 1
         h = times[k + 1] - times[k]
+        if h < TINY_SEGMENT:
+            tau = t - times[k]
+            a0, v0 = self.accelerations[k], self.velocities[k]
+            jerk = (self.accelerations[k + 1] - a0) / h
+            return MotionState(self.positions[k] + tau * (v0 + tau * (a0 / 2 + tau * jerk / 6)),
+                               v0 + tau * (a0 + tau * jerk / 2), a0 + tau * jerk)
         p, v, a = quintic(h, self.positions[k], self.velocities[k], self.accelerations[k],
                           self.positions[k + 1], self.velocities[k + 1],
                           self.accelerations[k + 1], t - times[k])

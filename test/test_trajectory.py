@@ -256,3 +256,29 @@ def test_cartesian_waypoints_spacing():
     with pytest.raises(ValueError):
         cartesian_waypoints(T0, T1, 1e-6, 0.05, max_waypoints=100)
     assert len(cartesian_waypoints(T0, T0, 0.01, 0.05)) == 1
+
+
+def test_inside_a_microsecond_segment_the_state_is_the_cubic_not_float_noise():
+    """Ruckig's short phases make knots ~1 us apart. Read by the quintic, the positions'
+    float error (~1e-16 of ~1 rad) over h = 2 us became ~1e-2 of acceleration, and a
+    motion planned from such a state started above the limit (test_fuzz found it at 5e-5
+    over). Inside a segment that short the state is the constant-jerk cubic of the knots."""
+    from ros2_residual_ik.trajectory import TINY_SEGMENT, Trajectory
+    h = 2e-6
+    p0, v0, a0, j = 1.234567890123, 0.8, 14.99, 7500.0
+
+    def cubic(t):
+        return (p0 + v0 * t + a0 * t * t / 2 + j * t ** 3 / 6, v0 + a0 * t + j * t * t / 2,
+                a0 + j * t)
+    assert h < TINY_SEGMENT
+    ends = [cubic(0.0), cubic(h)]
+    traj = Trajectory(np.array([0.0, h]), np.array([[e[0]] for e in ends]),
+                      np.array([[e[1]] for e in ends]), np.array([[e[2]] for e in ends]))
+    for tau in np.linspace(0.0, h, 41)[1:-1]:
+        state = traj.at(float(tau))
+        p, v, a = cubic(tau)
+        assert abs(state.acceleration[0] - a) < 1e-9
+        assert abs(state.velocity[0] - v) < 1e-12
+        assert abs(state.position[0] - p) < 1e-12
+        assert min(ends[0][2], ends[1][2]) - 1e-12 <= state.acceleration[0] \
+            <= max(ends[0][2], ends[1][2]) + 1e-12

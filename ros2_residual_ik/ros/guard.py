@@ -32,9 +32,13 @@ LIMIT_SLACK = 1e-9
 # The last trajectory point may differ from the answer's joints by this much [rad or m]:
 # a jerk-limited motion from a moving state ends on its goal to about 1e-8 (seen: 5e-9).
 END_SLACK = 1e-6
-# Knot velocities and accelerations may exceed the robot's limits by this fraction: Ruckig
-# meets its limits to its own numeric precision (seen: 3e-8).
-RATE_SLACK = 1e-6
+# Knot velocities and accelerations may exceed the robot's limits by this fraction. Ruckig
+# meets its limits to its own numeric precision (seen: 3e-8), but a motion planned from
+# inside a running one starts from the quintic's state there, and where two joints' phase
+# boundaries lie closer than trajectory.KNOT_MERGE (1 us) one quintic spans both, bending
+# by up to ~jerk x 1 us: 7.5e-6 of the limit in 60,000 replans on panda, 5.2e-5 in
+# test_fuzz. Both are far inside what a controller notices.
+RATE_SLACK = 1e-4
 
 
 class AnswerRejected(IKError):
