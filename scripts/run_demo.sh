@@ -9,7 +9,8 @@
 #     --once         stop the node after the call (non-interactive check)
 #
 # Environment: VENV (default <repo>/.venv), DEMO_WAIT (seconds to wait for the service,
-# default 60), DEMO_RESPONSE_TIMEOUT (seconds to wait for the answer, default 600: the
+# default 600: on a machine's first run the node compiles its kernels, about a minute,
+# before it serves), DEMO_RESPONSE_TIMEOUT (seconds to wait for the answer, default 600: the
 # first solve compiles numba kernels), SKIP_SETUP=1 to skip scripts/setup_env.sh.
 set -uo pipefail
 
@@ -19,7 +20,7 @@ VENV="${VENV:-$ROOT/.venv}"
 PY="$VENV/bin/python"
 PARAMS="config/seed_7dof.yaml"
 ONCE=0
-WAIT="${DEMO_WAIT:-60}"
+WAIT="${DEMO_WAIT:-600}"
 RESPONSE_TIMEOUT="${DEMO_RESPONSE_TIMEOUT:-600}"
 
 while [[ $# -gt 0 ]]; do

@@ -436,3 +436,32 @@ def test_no_response_is_exit_5_without_noise(ros_stub, capfd):
     err = capfd.readouterr().err
     assert code == client.EXIT_NO_RESPONSE
     assert "no response from" in err and "never retrieved" not in err and "Traceback" not in err
+
+
+def test_waiting_for_the_service_says_so_while_it_waits(monkeypatch, capsys):
+    """A node on a machine's first run compiles for about a minute before it serves: the
+    client's wait prints progress instead of sitting silent, and still gives up at the
+    end of --wait."""
+    import time as _time
+
+    class Service:
+        def __init__(self, ready_after):
+            self.t0, self.ready_after = _time.monotonic(), ready_after
+
+        def service_is_ready(self):
+            return _time.monotonic() - self.t0 >= self.ready_after
+
+        def wait_for_service(self, timeout_sec):
+            end = _time.monotonic() + timeout_sec
+            while _time.monotonic() < end:
+                if self.service_is_ready():
+                    return True
+                _time.sleep(0.005)
+            return self.service_is_ready()
+
+    monkeypatch.setattr(client, "PROGRESS_PERIOD", 0.05)
+    assert client.wait_for_service(Service(0.18), "/solve_ik", 5.0)
+    lines = [x for x in capsys.readouterr().err.splitlines() if "waiting for /solve_ik" in x]
+    assert 2 <= len(lines) <= 4, lines
+    assert not client.wait_for_service(Service(10.0), "/solve_ik", 0.12)
+    assert "of 0.12 s" in capsys.readouterr().err

@@ -316,6 +316,28 @@ def _drop_request(client, future):
     future.cancel()
 
 
+
+#: While waiting for the service longer than this, say so every PROGRESS_PERIOD seconds: a
+#: node on a machine's first run compiles its kernels (about a minute) before it serves.
+PROGRESS_PERIOD = 10.0
+
+
+def wait_for_service(client, service: str, wait: float) -> bool:
+    """client.wait_for_service(wait), with a progress line on stderr every
+    PROGRESS_PERIOD seconds."""
+    start = time.monotonic()
+    while True:
+        left = wait - (time.monotonic() - start)
+        if left <= 0:
+            return client.service_is_ready()
+        if client.wait_for_service(timeout_sec=min(PROGRESS_PERIOD, left)):
+            return True
+        waited = time.monotonic() - start
+        if waited < wait:
+            print(f"waiting for {service}: {waited:.0f} s of {wait:g} s (a node starting "
+                  "on a machine for the first time compiles its kernels first, about a "
+                  "minute)", file=sys.stderr, flush=True)
+
 def run_call(args):
     fields = build_call_request(args)
     _import_ros(need_interfaces=True)
@@ -332,7 +354,7 @@ def run_call(args):
 
             sub = ros.node.create_subscription(JointTrajectory, args.echo_trajectory,
                                                published.append, 10)
-        if not client.wait_for_service(timeout_sec=args.wait):
+        if not wait_for_service(client, args.service, args.wait):
             raise ClientError(f"service {args.service} is not available after {args.wait:g} s "
                               "(is residual_ik_node running?)", EXIT_UNAVAILABLE)
         if sub is not None:  # be connected before the node publishes

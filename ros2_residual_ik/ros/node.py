@@ -392,7 +392,7 @@ class ResidualIKNode(Node):
         robot = solver.robot
         t0 = time.monotonic()
         self.get_logger().info(f"loading the solver kernels for {robot.name} "
-                               "(the first run on a machine compiles them, ~30 s)")
+                               "(the first run on a machine compiles them, about a minute)")
         solver.warmup()
         self.get_logger().info(f"solver ready in {time.monotonic() - t0:.1f} s")
         if self._robot is None or self._robot.joint_names != robot.joint_names:
