@@ -386,6 +386,19 @@ def _restart_seed(robot, problem, best, restarts, starts, mode, q_seed):
     return starts.next()
 
 
+def _status(s, converged, last_outcome, iterations, restarts, G):
+    """(Status, message) of a finished solve: TIMEOUT when the deadline, not the restart
+    limit, ended a solve without a solution; else the last attempt's outcome."""
+    if converged:
+        return Status.CONVERGED, f"converged in {iterations} iterations, {restarts} restarts"
+    if last_outcome == steps.DEADLINE or (
+            s.restarts and (s.max_restarts < 0 or restarts < s.max_restarts)):
+        return Status.TIMEOUT, (f"no solution within the {s.timeout * 1e3:g} ms timeout "
+                                f"({restarts} restarts); best G = {G:.3g}")
+    status = _OUTCOME[last_outcome]
+    return status, f"{status.value} after {iterations} iterations; G = {G:.3g}"
+
+
 _HIST_EMPTY = np.empty(0)
 _HIST_EMPTY_I = np.empty(0, dtype=np.int64)
 
@@ -475,17 +488,8 @@ class Solver:
             check_target(T)
             check_seed(robot, seed, s.seed_limit_tolerance)
             raise AssertionError(f"speed_mode.solve reported {code}; the checks passed")
-        if outcome == steps.CONVERGED:
-            status = Status.CONVERGED
-            message = f"converged in {iterations} iterations, {restarts} restarts"
-        elif outcome == steps.DEADLINE or (
-                s.restarts and (s.max_restarts < 0 or restarts < s.max_restarts)):
-            status = Status.TIMEOUT
-            message = (f"no solution within the {s.timeout * 1e3:g} ms timeout "
-                       f"({restarts} restarts); best G = {G:.3g}")
-        else:
-            status = _OUTCOME[outcome]
-            message = f"{status.value} after {iterations} iterations; G = {G:.3g}"
+        status, message = _status(s, outcome == steps.CONVERGED, outcome, iterations,
+                                  restarts, G)
         objective = None
         if self._problem.objective is not None:
             objective = self._problem.objective(q, q_seed)
@@ -599,19 +603,10 @@ class Solver:
             restarts += 1
         if best is not None:
             q, outcome, G, angle, perr, hist = best[1]
-            status = Status.CONVERGED
-            message = f"converged in {iterations} iterations, {restarts} restarts"
         else:
             q, outcome, G, angle, perr, hist = fallback
             q = robot.wrap(q)
-            if last_outcome == steps.DEADLINE or (
-                    s.restarts and (s.max_restarts < 0 or restarts < s.max_restarts)):
-                status = Status.TIMEOUT
-                message = (f"no solution within the {s.timeout * 1e3:g} ms timeout "
-                           f"({restarts} restarts); best G = {G:.3g}")
-            else:
-                status = _OUTCOME[last_outcome]
-                message = f"{status.value} after {iterations} iterations; G = {G:.3g}"
+        status, message = _status(s, best is not None, last_outcome, iterations, restarts, G)
         history = None
         if hist is not None:
             hG, hS, it = hist

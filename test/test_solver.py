@@ -152,9 +152,10 @@ def test_case2_objective_ends_lower_than_pseudoinverse(robots, objective):
     for T in near_targets(robot, 8, seed=5, spread=0.8):
         # the same step rule for both (Case 2's default, the trust region): the test is
         # about the inverse
+        # a long timeout: on a loaded machine the 5 ms default cut Case 2's polishing short
         plain = solve(robot, T, seed=seed, restarts=False, inverse="generalized",
-                      step_rule="trust_region")
-        case2 = solve(robot, T, seed=seed, restarts=False, objective=objective)
+                      step_rule="trust_region", timeout=0.5)
+        case2 = solve(robot, T, seed=seed, restarts=False, objective=objective, timeout=0.5)
         if not (plain.success and case2.success):
             continue
         assert_solution(robot, case2.q, T)
@@ -181,8 +182,8 @@ def test_case2_on_a_robot_with_two_redundant_joints():
     q_goal = np.array([0.3, -0.4, 0.5, 0.2, -0.3, 0.4, 0.2, -0.1])
     T = robot.fk(q_goal)
     seed = q_goal + 0.2
-    case2 = solve(robot, T, seed=seed, restarts=False, objective="M3")
-    plain = solve(robot, T, seed=seed, restarts=False)
+    case2 = solve(robot, T, seed=seed, restarts=False, objective="M3", timeout=0.5)
+    plain = solve(robot, T, seed=seed, restarts=False, timeout=0.5)
     assert case2.success and plain.success
     assert_solution(robot, case2.q, T)
     assert Z(case2.q, seed) < Z(plain.q, seed)
