@@ -197,3 +197,17 @@ def test_solves_in_parallel_threads_share_a_solver(robots):
         assert result.success, result.message
         assert_solution(robot, result.q, T)
         np.testing.assert_array_equal(result.q, one.q)
+
+
+@pytest.mark.parametrize("bad", [-1, 2 ** 32, 1.5, "7", True])
+def test_a_bad_random_seed_is_refused_by_name(robots, bad):
+    """The restarts' generator takes an integer in [0, 2**32); anything else is a clear
+    InvalidOptionError at once, not a ValueError from numpy or numba inside a solve."""
+    from ros2_residual_ik import InvalidOptionError
+    with pytest.raises(InvalidOptionError, match="random_seed"):
+        Solver(robots["ur5"], random_seed=bad)
+    solver = Solver(robots["ur5"], random_seed=2 ** 32 - 1, timeout=0.5)
+    T = robots["ur5"].fk(robots["ur5"].mid + 0.3)
+    result = solver.solve(T, seed=robots["ur5"].random_q(np.random.default_rng(0)))
+    assert result.success
+    assert_solution(robots["ur5"], result.q, T)
