@@ -12,8 +12,8 @@ from pathlib import Path
 
 # modules whose kernels call, or are called from, another module's kernels (solver.py's
 # kernels call none, and numba itself invalidates them)
-KERNEL_MODULES = ("clock", "kinematics", "objectives", "redundancy", "residuals", "seeds",
-                  "speed_mode", "steps")
+KERNEL_MODULES = ("clock", "kinematics", "linalg", "objectives", "redundancy", "residuals",
+                  "seeds", "speed_mode", "steps")
 _STAMP = "kernel-sources.sha256"
 
 

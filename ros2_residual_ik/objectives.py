@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from . import kinematics
+from .linalg import cholesky_into
 from .errors import InvalidOptionError
 
 # eq. 45 of the paper's example: Z = 0.5 M1 + 0.3 M2 + 0.2 M3
@@ -48,19 +49,11 @@ def manipulability(chain, q, J):
                 acc += J[a, j] * J[b, j]
             A[a, b] = acc
             A[b, a] = acc
+    if not cholesky_into(A, A, 0.0, 0.0):      # in place
+        return 0.0
     w = 1.0
     for i in range(m):
-        for j in range(i + 1):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            if i == j:
-                if s <= 0.0:
-                    return 0.0
-                A[i, i] = np.sqrt(s)
-                w *= A[i, i]
-            else:
-                A[i, j] = s / A[j, j]
+        w *= A[i, i]
     return w
 
 

@@ -26,6 +26,7 @@ step) the caller falls back to Case 1's correction, whose step the limits then s
 import numpy as np
 from numba import njit
 
+from .linalg import cholesky_into, cholesky_solve_in_place
 from .objectives import T_M1, T_M2, T_M3, T_MANIP, objective_value
 
 BRENT_XTOL = 1e-9       # absolute tolerance on dA [rad or m] of the bounded minimiser
@@ -142,27 +143,12 @@ def solve_reduced(JR, B):
     for i in range(m):
         A[i, i] += lam
     L = np.zeros((m, m))
-    for i in range(m):
-        for j in range(i + 1):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            if i == j:
-                L[i, i] = np.sqrt(max(s, lam))
-            else:
-                L[i, j] = s / L[j, j]
+    cholesky_into(A, L, lam, lam)          # a pivot below lam (rounding) is taken as lam
     Y = JR.T @ B
     for j in range(ncol):
-        for i in range(m):
-            s = Y[i, j]
-            for k in range(i):
-                s -= L[i, k] * Y[k, j]
-            Y[i, j] = s / L[i, i]
-        for i in range(m - 1, -1, -1):
-            s = Y[i, j]
-            for k in range(i + 1, m):
-                s -= L[k, i] * Y[k, j]
-            Y[i, j] = s / L[i, i]
+        y = Y[:, j].copy()
+        cholesky_solve_in_place(L, y)
+        Y[:, j] = y
     return Y, True
 
 
@@ -285,30 +271,14 @@ def hildreth(H, c, C, d):
     m = C.shape[0]
     # H^-1 by Cholesky
     L = np.zeros((k, k))
-    for i in range(k):
-        for j in range(i + 1):
-            s = H[i, j]
-            for t in range(j):
-                s -= L[i, t] * L[j, t]
-            if i == j:
-                if s <= 0.0:
-                    return False, np.zeros(k)
-                L[i, i] = np.sqrt(s)
-            else:
-                L[i, j] = s / L[j, j]
+    if not cholesky_into(H, L, 0.0, 0.0):
+        return False, np.zeros(k)
     Hinv = np.zeros((k, k))
     for col in range(k):
         y = np.zeros(k)
-        for i in range(k):
-            s = 1.0 if i == col else 0.0
-            for t in range(i):
-                s -= L[i, t] * y[t]
-            y[i] = s / L[i, i]
-        for i in range(k - 1, -1, -1):
-            s = y[i]
-            for t in range(i + 1, k):
-                s -= L[t, i] * Hinv[t, col]
-            Hinv[i, col] = s / L[i, i]
+        y[col] = 1.0
+        cholesky_solve_in_place(L, y)
+        Hinv[:, col] = y
     x_free = -(Hinv @ c)
     viol = C @ x_free - d
     if m == 0 or np.max(viol) <= FEASIBILITY_TOL:

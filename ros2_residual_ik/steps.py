@@ -12,6 +12,7 @@ from numba import njit
 from . import kernel_cache
 from .clock import monotonic
 from .kinematics import fk_into
+from .linalg import cholesky_into, cholesky_solve_in_place
 from .objectives import objective_value
 from .redundancy import partitioned_correction
 from .residuals import EULER, ROTVEC, residual_into, rotation_vector
@@ -183,29 +184,11 @@ def cholesky_solve(A, b):
     scale = 0.0
     for i in range(m):
         scale = max(scale, abs(A[i, i]))
-    for i in range(m):
-        for j in range(i + 1):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            if i == j:
-                if s <= 1e-13 * scale or s <= 0.0:
-                    return False, b
-                L[i, i] = np.sqrt(s)
-            else:
-                L[i, j] = s / L[j, j]
-    y = np.empty(m)
-    for i in range(m):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
-    x = np.empty(m)
-    for i in range(m - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, m):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
+    # a pivot at or below 1e-13 of the largest diagonal entry (or <= 0) fails
+    if not cholesky_into(A, L, 1e-13 * scale, 0.0):
+        return False, b
+    x = b.copy()
+    cholesky_solve_in_place(L, x)
     return True, x
 
 
