@@ -96,6 +96,16 @@ def nearest(positions, rotations, pt, Rt, weight, out):
     return best[0]
 
 
+@njit(cache=True)
+def nearest_goes_first(positions, rotations, pt, Rt, weight, swap_factor, mid_p, mid_R,
+                       out):
+    """For a solve given no seed: searches the samples nearest the target into ``out``
+    and says whether the nearest starts instead of mid-limits (whose tip, at ``mid_p``,
+    ``mid_R``, is ``swap_factor`` times farther)."""
+    d_near = nearest(positions, rotations, pt, Rt, weight, out)
+    return out[0] >= 0 and pose_distance(mid_p, mid_R, pt, Rt, weight) > swap_factor * d_near
+
+
 class SeedTable:
     """``size`` joint vectors uniform within the robot's limits and their tip poses."""
 
@@ -128,10 +138,11 @@ class SeedTable:
         mid-limits' tip is ``swap_factor`` times farther from the target (mid-limits then
         goes next). Hands the searched samples to ``starts`` (solver._Starts)."""
         out = np.empty(NEAREST, dtype=np.int64)
-        d_near = nearest(self.positions, self.rotations, pt, Rt, self.weight, out)
+        first = nearest_goes_first(self.positions, self.rotations, pt, Rt, self.weight,
+                                   self.swap_factor, self.mid_position, self.mid_rotation,
+                                   out)
         found = [int(k) for k in out if k >= 0]
-        d_mid = pose_distance(self.mid_position, self.mid_rotation, pt, Rt, self.weight)
-        if found and d_mid > self.swap_factor * d_near:
+        if first:
             starts.queue.insert(0, self._mid.copy())
             starts.nearest = found[1:]
             return self.q[found[0]].copy()

@@ -19,7 +19,7 @@ from numba import njit
 from . import steps
 from .kinematics import workspace, wrap_continuous
 from .clock import monotonic
-from .seeds import NEAREST, nearest, pose_distance
+from .seeds import NEAREST, nearest, nearest_goes_first
 
 # what ``solve`` reports besides a finished solve: the Python checks then raise the
 # named error with its message
@@ -158,10 +158,9 @@ def solve(T, q, seed_given, deadline, fixed_f, fixed_i, limited, origins, tip, a
     mid_after = False     # mid-limits goes first among the restarts
     q_start = q
     if not seed_given and max_restarts != 0 and table_q.shape[0] > 0:
-        d_near = nearest(table_p, table_R, pt, Rt, table_weight, near)
         searched = True
-        d_mid = pose_distance(mid_p, mid_R, pt, Rt, table_weight)
-        if near[0] >= 0 and d_mid > swap_factor * d_near:
+        if nearest_goes_first(table_p, table_R, pt, Rt, table_weight, swap_factor, mid_p,
+                              mid_R, near):
             q_start = table_q[near[0]].copy()
             next_near = 1
             mid_after = True
