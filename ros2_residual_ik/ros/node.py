@@ -53,8 +53,6 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from ros2_residual_ik_interfaces.srv import SolveIK
-
 from ..config import config_dirs, robot_from_parameters
 from ..errors import (ConfigError, IKError, InvalidOptionError, InvalidSeedError,
                       InvalidTargetError)
@@ -66,6 +64,7 @@ from ..robot import Robot
 from ..solver import MODES, Solver, check_seed
 from ..trajectory import MotionState
 from . import diagnostics, parameters
+from .codes import CODE_NAMES, Codes, RequestError, SolveIK, request_error
 from .conversions import (fixed_frames_from_parameters, joint_state_size_error,
                           joint_trajectory, matrix_from_pose, seed_from_joint_state, shorten,
                           stamp_seconds)
@@ -75,37 +74,8 @@ from .service_queue import Job, ServiceQueue
 from .tf import create_transforms
 
 NODE_NAME = "residual_ik"
-Codes = SolveIK.Response
-# The codes a SolveIK answer may carry (README: Error codes). TIMED_OUT means "busy": the
-# request was not solved because the node was at capacity, or is shutting down.
-DOCUMENTED_CODES = (Codes.SUCCESS, Codes.NO_IK_SOLUTION, Codes.INVALID_GOAL_CONSTRAINTS,
-                    Codes.FRAME_TRANSFORM_FAILURE, Codes.INVALID_ROBOT_STATE,
-                    Codes.PLANNING_FAILED, Codes.TIMED_OUT, Codes.FAILURE)
 # Requests the executor takes off the DDS queue in one go (the others wait for the next).
 TAKE_BURST = 64
-CODE_NAMES = {getattr(Codes, n): n for n in dir(Codes)
-              if n.isupper() and isinstance(getattr(Codes, n), int)}
-
-# One mapping from the core's named errors to SolveIK error codes.
-ERROR_CODES = {InvalidTargetError: Codes.INVALID_GOAL_CONSTRAINTS,
-               InvalidOptionError: Codes.INVALID_GOAL_CONSTRAINTS,
-               InvalidSeedError: Codes.INVALID_ROBOT_STATE,
-               PlanningError: Codes.PLANNING_FAILED}
-
-
-class RequestError(Exception):
-    """A request the node refuses, with the SolveIK error code to answer."""
-
-    def __init__(self, code: int, message: str):
-        super().__init__(message)
-        self.code = code
-
-
-def request_error(exc: IKError) -> RequestError:
-    for kind, code in ERROR_CODES.items():
-        if isinstance(exc, kind):
-            return RequestError(code, str(exc))
-    return RequestError(Codes.FAILURE, str(exc))
 
 
 def start_state(robot: Robot, q: np.ndarray, tolerance: float) -> np.ndarray:
