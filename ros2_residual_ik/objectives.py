@@ -26,7 +26,7 @@ T_M1, T_M2, T_M3, T_MANIP = range(4)
 @njit(cache=True)
 def motion_time(d, vmax, amax):
     """Time tau of eq. 46 to move |d| from rest to rest: trapezoidal velocity profile when
-    the move reaches vmax, triangular otherwise (``motion.motion_time`` for arrays)."""
+    the move reaches vmax, triangular otherwise."""
     d = abs(d)
     if d >= vmax * vmax / amax:
         return d / vmax + vmax / amax

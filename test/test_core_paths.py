@@ -11,7 +11,6 @@ from conftest import assert_solution, assert_within_limits
 from ros2_residual_ik import (InvalidOptionError, InvalidSeedError, InvalidTargetError, Status,
                               solve)
 from ros2_residual_ik.config import robot_from_parameters
-from ros2_residual_ik.motion import motion_time
 from ros2_residual_ik.oracle import pose_errors
 
 PI = math.pi
@@ -303,14 +302,15 @@ def test_random_seed_makes_restarts_reproducible(robots):
 
 # -- eq. 7's false zero at 180 deg ------------------------------------------------------------
 
-def scara():
-    return robot_from_parameters({
+def scara(**overrides):
+    return robot_from_parameters({**{
         "joint_names": ["shoulder", "elbow", "quill", "wrist"],
         "joint_types": ["revolute", "revolute", "prismatic", "revolute"],
         "dh_a": [0.4, 0.3, 0.0, 0.0], "dh_alpha": [0.0, PI, 0.0, 0.0],
         "dh_d": [0.5, 0.0, 0.1, 0.05], "dh_theta": [0.0, 0.0, 0.0, 0.0],
         "lower_limits": [-2.5, -2.5, 0.0, -3.0], "upper_limits": [2.5, 2.5, 0.3, 3.0],
-        "max_velocity": [2.0, 2.0, 0.5, 4.0], "max_acceleration": [5.0, 5.0, 2.0, 8.0]})
+        "max_velocity": [2.0, 2.0, 0.5, 4.0], "max_acceleration": [5.0, 5.0, 2.0, 8.0]},
+        **overrides})
 
 
 def test_a_target_flipped_180_degrees_is_never_reported_solved():
@@ -329,15 +329,22 @@ def test_a_target_flipped_180_degrees_is_never_reported_solved():
         assert res.orientation_error == pytest.approx(angle, abs=1e-6)
 
 
-# -- motion time (eq. 46, the trajectories) ------------------------------------------------
+# -- motion time (eq. 46, objective M1) -----------------------------------------------------
 
 def test_motion_time_against_hand_values():
-    """v = 2, a = 10: the ramps take 0.2 s and cover 0.4 rad. 1 rad: 0.2 + 0.3 cruising +
-    0.2 = 0.7 s. 0.1 rad: a triangle, 2 sqrt(0.1 / 10) = 0.2 s. 0.4 rad: both, 0.4 s."""
-    v = np.full(5, 2.0)
-    a = np.full(5, 10.0)
-    tau = motion_time(np.array([1.0, -1.0, 0.1, 0.4, 0.0]), v, a)
-    np.testing.assert_allclose(tau, [0.7, 0.7, 0.2, 0.4, 0.0], atol=1e-15)
+    """eq. 46's tau_i, as objective M1 computes it (objectives.motion_time), against
+    values worked out by hand. v = 2, a = 10: the ramps take 0.2 s and cover 0.4 rad.
+    1 rad: 0.2 + 0.3 cruising + 0.2 = 0.7 s. 0.1 rad: a triangle, 2 sqrt(0.1 / 10) = 0.2 s.
+    0.4 rad: both, 0.4 s."""
+    from ros2_residual_ik.objectives import make_objective, motion_time
+    for d, tau in ((1.0, 0.7), (-1.0, 0.7), (0.1, 0.2), (0.4, 0.4), (0.0, 0.0)):
+        assert motion_time(d, 2.0, 10.0) == pytest.approx(tau, abs=1e-15)
     # Table I's wrist joint: v = 10, a = 25, ramps 0.4 s over 4 rad; 1 rad is a triangle
-    assert motion_time([1.0], [10.0], [25.0])[0] == pytest.approx(0.4)
-    assert motion_time([5.0], [10.0], [25.0])[0] == pytest.approx(0.5 + 0.4)
+    assert motion_time(1.0, 10.0, 25.0) == pytest.approx(0.4)
+    assert motion_time(5.0, 10.0, 25.0) == pytest.approx(0.5 + 0.4)
+    # M1 is the slowest joint's tau (eq. 46): 0.7 s of the 1 rad move above
+    robot = scara(max_velocity=[2.0] * 4, max_acceleration=[10.0] * 4)
+    M1 = make_objective("M1", robot)
+    q_start = robot.mid.copy()
+    assert M1(q_start + np.array([0.1, -1.0, 0.0, 0.4]), q_start) == pytest.approx(0.7)
+    assert M1(q_start + np.array([0.1, 0.0, 0.0, 0.4]), q_start) == pytest.approx(0.4)
