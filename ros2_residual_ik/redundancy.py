@@ -622,22 +622,3 @@ def partitioned_correction(J, r, rows, q, q_start, lower, upper, limited, box, z
             return False, np.zeros(n)
     return True, delta
 
-
-def case2_correction(robot, J, r, q, q_start, objective, box: float = 20.0):
-    """One Step 2 Case 2 correction from Python (for inspection and tests): returns (ok,
-    delta, ridx, aidx) for the Jacobian ``J`` (6 x n), residual ``r`` and a named
-    ``objective`` (an ``objectives.Objective``)."""
-    from . import kinematics
-    rows = np.arange(6, dtype=np.int64)
-    J = np.ascontiguousarray(J, dtype=float)
-    r = np.ascontiguousarray(r, dtype=float)
-    q = np.ascontiguousarray(q, dtype=float)
-    chain = (robot.origins, robot.tip, robot.axes, robot.types,
-             kinematics.workspace(robot.n))
-    ok, delta = partitioned_correction(J, r, rows, q, np.ascontiguousarray(q_start, float),
-                                       robot.lower, robot.upper, robot.limited, float(box),
-                                       objective.weights, robot.mid, robot.max_velocity,
-                                       robot.max_acceleration, chain)
-    ridx, aidx = step_problem(J, r, rows, q, robot.lower, robot.upper, robot.limited,
-                              float(box))[6:]
-    return bool(ok), delta, ridx, aidx

@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 from ros2_residual_ik import InvalidOptionError, solve
 from ros2_residual_ik.config import robot_from_parameters
 from ros2_residual_ik.objectives import make_objective
+from support.case2 import case2_correction
 
 SEVEN_DOF = ["panda", "iiwa14", "seed_7dof"]
 NAMED = ["M1", "M2", "M3", "paper"]
@@ -101,14 +102,13 @@ def test_compiled_case2_step_matches_scipy(robots, name, objective):
     """Step 2 Case 2 (a)-(e) compiled, against scipy's bounded scalar minimiser plus a
     dense grid (n - 6 = 1) on random states: the compiled step satisfies eq. 18
     (J delta = r), stays inside the polytope of eqs. 23-26, and its Z is no higher."""
-    from ros2_residual_ik import redundancy
     robot = robots[name]
     Zf = make_objective(objective, robot)
     rng = np.random.default_rng(7)
     compared = 0
     for _ in range(60):
         q, J, r, q_start = _random_step_problem(robot, rng)
-        ok, delta, ridx, aidx = redundancy.case2_correction(
+        ok, delta, ridx, aidx = case2_correction(
             robot, J, r, q, q_start, Zf, box=20.0)
         if not ok:
             continue
@@ -128,14 +128,13 @@ def test_compiled_case2_step_matches_scipy_with_two_free_joints(objective):
     """n - 6 = 2: the feasible set of dA is a polygon. Against SLSQP from two starts: the
     compiled answer satisfies eq. 18, is feasible, and its Z is no higher than scipy's by
     more than 1e-6 (relative)."""
-    from ros2_residual_ik import redundancy
     robot = eight_dof()
     Zf = make_objective(objective, robot)
     rng = np.random.default_rng(8)
     compared = 0
     for _ in range(60):
         q, J, r, q_start = _random_step_problem(robot, rng)
-        ok, delta, ridx, aidx = redundancy.case2_correction(
+        ok, delta, ridx, aidx = case2_correction(
             robot, J, r, q, q_start, Zf, box=20.0)
         if not ok:
             continue

@@ -198,7 +198,8 @@ def test_case2_correction_solves_the_linearised_residual(robots):
     b = -(J^R)^-1 J^A; the assembled correction satisfies J d = r for any dA, and the
     one Case 2 picks also does."""
     from ros2_residual_ik.objectives import make_objective
-    from ros2_residual_ik.redundancy import case2_correction, solve_reduced
+    from ros2_residual_ik.redundancy import solve_reduced
+    from support.case2 import case2_correction
     robot = robots["panda"]
     rng = np.random.default_rng(3)
     q = robot.mid + rng.uniform(-0.3, 0.3, robot.n)
