@@ -17,7 +17,7 @@ from ruckig import ControlInterface, InputParameter, Result, Ruckig
 from scipy.interpolate import CubicSpline
 from ruckig import Trajectory as RuckigTrajectory
 
-from .transforms import matrix_to_quaternion, quaternion_to_matrix
+from .transforms import matrix_to_quaternion, quaternion_to_matrix, slerp
 
 _EPS = 1e-12
 KNOT_MERGE = 1e-6   # [s] phase boundaries closer than this are one knot
@@ -360,22 +360,6 @@ def path_motion(waypoints, limits: MotionLimits, sample_period: float = 0.01) ->
 
 
 # -- Cartesian interpolation ---------------------------------------------------------------
-
-def slerp(q0, q1, u):
-    """Spherical linear interpolation between unit quaternions (x, y, z, w), along the
-    shorter arc."""
-    q0 = np.asarray(q0, dtype=float)
-    q1 = np.asarray(q1, dtype=float)
-    dot = float(np.dot(q0, q1))
-    if dot < 0.0:
-        q1, dot = -q1, -dot
-    if dot > 1.0 - 1e-12:
-        q = q0 + u * (q1 - q0)
-        return q / np.linalg.norm(q)
-    theta = np.arccos(min(dot, 1.0))
-    s = np.sin(theta)
-    return (np.sin((1.0 - u) * theta) * q0 + np.sin(u * theta) * q1) / s
-
 
 def pose_distance(T0, T1):
     """(translation distance, rotation angle in rad) between two 4x4 poses."""

@@ -1,4 +1,5 @@
-"""Pose conversions shared by the CLI, the client, the node and the benchmark."""
+"""Pose conversions and quaternion interpolation shared by the CLI, the client, the node,
+the frame buffer, the planner and the benchmark."""
 import math
 
 import numpy as np
@@ -79,3 +80,19 @@ def matrix_to_pose(T):
     """(position, quaternion (x, y, z, w)) of a 4x4 transform."""
     T = np.asarray(T, dtype=float)
     return T[:3, 3].copy(), matrix_to_quaternion(T[:3, :3])
+
+
+def slerp(q0, q1, u):
+    """Spherical linear interpolation between unit quaternions (x, y, z, w), along the
+    shorter arc."""
+    q0 = np.asarray(q0, dtype=float)
+    q1 = np.asarray(q1, dtype=float)
+    dot = float(np.dot(q0, q1))
+    if dot < 0.0:
+        q1, dot = -q1, -dot
+    if dot > 1.0 - 1e-12:
+        q = q0 + u * (q1 - q0)
+        return q / np.linalg.norm(q)
+    theta = np.arccos(min(dot, 1.0))
+    s = np.sin(theta)
+    return (np.sin((1.0 - u) * theta) * q0 + np.sin(u * theta) * q1) / s

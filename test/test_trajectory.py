@@ -10,8 +10,8 @@ from ruckig import Trajectory as RuckigTrajectory
 from ros2_residual_ik.trajectory import (MotionLimits, MotionState, TrajectoryError,
                                          brake_motion, cartesian_waypoints, interpolate_pose,
                                          joint_motion, path_motion, pose_distance, quintic,
-                                         sample_times, slerp)
-from ros2_residual_ik.transforms import matrix_to_quaternion, quaternion_to_matrix
+                                         sample_times)
+from ros2_residual_ik.transforms import matrix_to_quaternion, quaternion_to_matrix, slerp
 
 LIMITS = MotionLimits.of(7, [2.0, 2.0, 2.0, 2.0, 10.0, 10.0, 10.0],
                          [10.0, 10.0, 10.0, 10.0, 25.0, 25.0, 25.0],
