@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ik_bench import resolve_robot, sample_problems  # noqa: E402
 
 from ros2_residual_ik import Solver  # noqa: E402
+from ros2_residual_ik.seeds import ROTATION_WEIGHT, SeedTable, seed_table  # noqa: E402
 
 DEFAULT_ROBOTS = ("ur5", "panda", "iiwa14", "puma560", "kinova", "tiago", "kr16", "so101")
 
@@ -51,7 +52,7 @@ def profile(name, n, seed=11):
     solver.warmup()
     # one attempt each, with the defaults
     single = solver.with_options(max_restarts=0)
-    table = robot.seed_table
+    table = seed_table(robot)
     qs, targets = sample_problems(robot, n, seed)
     rng = np.random.default_rng(seed)
     q0, T0 = qs[0], targets[0]
@@ -96,15 +97,14 @@ def profile(name, n, seed=11):
 def table_variants(name, n, variants, seed=11):
     """First-attempt convergence from the nearest sample of seed tables built with other
     (size, spread, rotation weight): {variant: fraction converged}."""
-    from ros2_residual_ik import seeds
     robot, _, _ = resolve_robot(name)
     single = Solver(robot, max_restarts=0)
     single.warmup()
     _, targets = sample_problems(robot, n, seed)
     out = {}
     for size, spread, weight in variants:
-        table = seeds.SeedTable(robot, size=size, spread=spread)
-        table.weight *= weight / seeds.ROTATION_WEIGHT
+        table = SeedTable(robot, size=size, spread=spread)
+        table.weight *= weight / ROTATION_WEIGHT
         conv = 0
         for T in targets:
             k = table.nearest(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]),

@@ -157,20 +157,9 @@ class Robot:
         self.mid = np.where(self.limited, 0.5 * (np.where(self.limited, self.lower, 0)
                                                  + np.where(self.limited, self.upper, 0)), 0.0)
         self._J = np.empty((6, n))
-        self._seed_table = None
         # the box random_q draws from: the limits, (-pi, pi] for continuous joints
         self._draw_low = np.where(self.limited, self.lower, -np.pi)
         self._draw_span = np.where(self.limited, self.upper, np.pi) - self._draw_low
-
-    @property
-    def seed_table(self):
-        """Restart seeds from a coarse sampling of the workspace (``seeds.SeedTable``),
-        built on first use (a few milliseconds) and kept: it depends only on the chain and
-        the limits, which a Robot does not change."""
-        if self._seed_table is None:
-            from .seeds import SeedTable
-            self._seed_table = SeedTable(self)
-        return self._seed_table
 
     # -- description ---------------------------------------------------------------------
     @property

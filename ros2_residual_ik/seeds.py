@@ -16,6 +16,9 @@ seed always goes first. README, "Speed from any seed", has the measurements
 """
 from __future__ import annotations
 
+import threading
+import weakref
+
 import numpy as np
 from numba import njit
 
@@ -148,3 +151,19 @@ class SeedTable:
             return self.q[found[0]].copy()
         starts.nearest = found
         return self._mid.copy()
+
+
+_TABLES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_TABLES_LOCK = threading.Lock()
+
+
+def seed_table(robot) -> SeedTable:
+    """The restart seeds of ``robot`` (a SeedTable of the default size), built on its first
+    use (a few milliseconds) and kept while the robot lives: it depends only on the chain
+    and the limits, which a Robot does not change. Built once, also when solver threads
+    ask at the same time."""
+    with _TABLES_LOCK:
+        table = _TABLES.get(robot)
+        if table is None:
+            table = _TABLES[robot] = SeedTable(robot)
+    return table

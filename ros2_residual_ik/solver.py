@@ -12,6 +12,7 @@ from .errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTarget
 from .objectives import Objective, make_objective
 from .residuals import RESIDUALS, ROTVEC, residual
 from .robot import Robot
+from .seeds import seed_table
 
 MODES = ("speed", "distance", "objective")
 RESTART_SEEDS = ("table", "random")
@@ -414,7 +415,7 @@ class Solver:
         self.options = dict(options)
         self.settings = make_settings(robot, self.options)
         self._problem = _Problem(robot, self.settings)
-        self._table = robot.seed_table if self.settings.restart_seeds == "table" else None
+        self._table = seed_table(robot) if self.settings.restart_seeds == "table" else None
         self._speed_args = self._speed_mode_arguments()
         self._derived: dict = {}   # per-call overrides -> Solver, bounded
 

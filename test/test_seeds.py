@@ -6,7 +6,7 @@ import pytest
 from conftest import assert_solution
 
 from ros2_residual_ik import Solver
-from ros2_residual_ik.seeds import NEAREST, SeedTable, nearest
+from ros2_residual_ik.seeds import NEAREST, SeedTable, nearest, seed_table
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +21,7 @@ def brute_force(table, T, count):
 
 
 def test_nearest_samples_match_a_brute_force_search(panda):
-    table = panda.seed_table
+    table = seed_table(panda)
     rng = np.random.default_rng(0)
     for _ in range(20):
         T = panda.fk(panda.random_q(rng))
@@ -42,12 +42,35 @@ def test_the_table_is_reproducible_within_the_limits_and_its_poses_are_fk(robots
         T = robot.fk(a.q[k])
         np.testing.assert_allclose(a.positions[k], T[:3, 3], atol=1e-12)
         np.testing.assert_allclose(a.rotations[k], T[:3, :3].reshape(-1), atol=1e-12)
-    assert robot.seed_table is robot.seed_table  # built once per robot
+    assert seed_table(robot) is seed_table(robot)  # built once per robot
+
+
+def test_a_robot_s_table_is_built_once_on_first_use_also_from_threads():
+    """seeds.seed_table keeps one table per robot (the ik layer owns it, not the Robot):
+    solver threads asking at once share one build, every Solver of the robot uses it,
+    and another robot, even with the same chain, gets its own."""
+    import threading
+
+    from ros2_residual_ik import load_robot
+    from conftest import config_path
+    robot = load_robot(config_path("ur5"))
+    got = []
+    threads = [threading.Thread(target=lambda: got.append(seed_table(robot)))
+               for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(got) == 4 and all(t is got[0] for t in got)
+    assert Solver(robot)._table is got[0] and Solver(robot, timeout=0.5)._table is got[0]
+    twin = load_robot(config_path("ur5"))
+    assert seed_table(twin) is not got[0]
+    np.testing.assert_array_equal(seed_table(twin).q, got[0].q)
 
 
 def test_restarts_start_from_the_nearest_samples_then_random(panda):
     from ros2_residual_ik.solver import _Starts
-    table = panda.seed_table
+    table = seed_table(panda)
     rng = np.random.default_rng(2)
     for _ in range(10):
         T = panda.fk(panda.random_q(rng))
@@ -69,7 +92,7 @@ def test_restarts_start_from_the_nearest_samples_then_random(panda):
 
 def test_without_a_seed_a_far_mid_limits_goes_after_the_nearest_sample(panda):
     from ros2_residual_ik.solver import _Starts
-    table = panda.seed_table
+    table = seed_table(panda)
     rng = np.random.default_rng(4)
     swaps = 0
     for _ in range(50):
@@ -127,7 +150,7 @@ def test_solves_from_far_seeds_converge_in_every_mode(robots, mode):
 def test_restart_seeds_random_turns_the_table_off_and_is_validated(robots):
     from ros2_residual_ik import InvalidOptionError
     robot = robots["ur5"]
-    assert Solver(robot)._table is robot.seed_table
+    assert Solver(robot)._table is seed_table(robot)
     plain = Solver(robot, restart_seeds="random", timeout=0.5)
     assert plain._table is None
     rng = np.random.default_rng(5)
