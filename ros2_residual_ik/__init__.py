@@ -5,7 +5,8 @@ from .config import load_robot
 from .errors import (ConfigError, EmptyChainError, IKError, InvalidOptionError,
                      InvalidSeedError, InvalidTargetError)
 from .robot import Joint, Robot
-from .solver import IKResult, Settings, Solver, Status, solve, warmup
+from .settings import Settings
+from .solver import IKResult, Solver, Status, solve, warmup
 
 __all__ = ["load_robot", "Robot", "Joint", "Solver", "solve", "warmup", "IKResult",
            "Settings", "Status", "IKError", "ConfigError", "EmptyChainError",

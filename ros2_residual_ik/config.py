@@ -13,7 +13,7 @@ import yaml
 
 from .errors import ConfigError, EmptyChainError
 from .robot import Joint, Robot, dh_chain, joint_transform, xyz_rpy_transform
-from .solver import SETTING_NAMES
+from .settings import SETTING_NAMES
 from .urdf import complete, read_chain
 
 KINEMATICS = ("dh", "modified_dh", "urdf")

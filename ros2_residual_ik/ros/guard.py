@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import IKError
 from ..oracle import limit_excess, pose_matrix_fast, rotation_angle
 from ..robot import Robot
-from ..solver import Settings
+from ..settings import Settings
 
 # Rounding allowance on top of the tolerance: the guard's pose (scipy) and the solver's
 # (transforms) differ by a few ulps, which must not turn an answer at the edge of the

@@ -16,7 +16,7 @@ from typing import Any, Callable, Optional
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
 from ..planning import POINTS, PlanningSettings
-from ..solver import SETTING_NAMES, Settings
+from ..settings import SETTING_NAMES, Settings
 
 Check = Callable[[Any], Optional[str]]
 
