@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from . import kinematics
+from . import kernel_cache, kinematics
 from .linalg import cholesky_into
 from .errors import InvalidOptionError
 
@@ -84,6 +84,7 @@ class Objective:
     ``weights`` are over ``TERMS``; ``quadratic`` is True when Z is M2/M3 only."""
 
     def __init__(self, name: str, weights: np.ndarray, robot) -> None:
+        kernel_cache.ensure_checked()   # its kernels call kinematics' and linalg's
         self.name = name
         self.weights = np.asarray(weights, dtype=float)
         self.quadratic = self.weights[T_M1] == 0.0 and self.weights[T_MANIP] == 0.0

@@ -22,7 +22,7 @@ import weakref
 import numpy as np
 from numba import njit
 
-from . import kinematics
+from . import kernel_cache, kinematics
 
 #: Samples per robot: the nearest of 2048 converged on 82-93 % of first attempts on six
 #: arms, of 1024 1-3 points less often, of 4096 0-4 points more often for twice the
@@ -113,6 +113,7 @@ class SeedTable:
     """``size`` joint vectors uniform within the robot's limits and their tip poses."""
 
     def __init__(self, robot, size: int = DEFAULT_SIZE, spread: float = SPREAD) -> None:
+        kernel_cache.ensure_checked()   # its kernels call kinematics'
         rng = np.random.default_rng(_RNG_SEED)
         lo = np.where(robot.limited, robot.lower, -np.pi)
         hi = np.where(robot.limited, robot.upper, np.pi)

@@ -7,7 +7,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from . import kinematics, speed_mode, steps
+from . import kernel_cache, kinematics, speed_mode, steps
 from .errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTargetError
 from .objectives import Objective, make_objective
 from .residuals import RESIDUALS, ROTVEC, residual
@@ -368,6 +368,7 @@ class Solver:
     iterations. Raises InvalidOptionError on a bad option."""
 
     def __init__(self, robot: Robot, **options: Any) -> None:
+        kernel_cache.ensure_checked()   # before the first kernel loads from numba's cache
         self.robot = robot
         self.options = dict(options)
         self.settings = make_settings(robot, self.options)

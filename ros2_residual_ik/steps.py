@@ -9,16 +9,12 @@ the Newton correction is d = J^+ r (eq. 10 with J = -dr/dq).
 import numpy as np
 from numba import njit
 
-from . import kernel_cache
 from .clock import monotonic
 from .kinematics import fk_into
 from .linalg import cholesky_into, cholesky_solve_in_place
 from .objectives import objective_value
 from .redundancy import partitioned_correction
 from .residuals import EULER, ROTVEC, residual_into, rotation_vector
-
-# before any kernel loads from numba's cache: drop caches older than their callees' sources
-kernel_cache.check(kernel_cache.cache_dir_of(fk_into))
 
 # step rules
 TRUST_REGION = 0

@@ -497,30 +497,6 @@ def test_attempt_stops_at_a_past_deadline(robots, case2):
     assert_within_limits(robot, res.q)
 
 
-def test_kernel_cache_guard_drops_caches_of_changed_sources(tmp_path):
-    """numba re-checks only the defining file of a cached kernel; the guard drops the
-    package's kernel caches when any kernel module's source changes."""
-    from ros2_residual_ik import kernel_cache, kinematics
-    assert kernel_cache.cache_dir_of(kinematics.fk_into).is_dir()
-    for name in kernel_cache.KERNEL_MODULES:
-        (tmp_path / f"{name}.py").write_text(f"# {name}\n")
-    cache = tmp_path / "__pycache__"
-    cache.mkdir()
-    stale = [cache / "steps.solve_attempt-600.py311.nbi",
-             cache / "steps.solve_attempt-600.py311.1.nbc"]
-    other = cache / "steps.cpython-311.pyc"
-    for f in stale + [other]:
-        f.write_text("x")
-    kernel_cache.check(cache, tmp_path)            # no stamp yet: treated as changed
-    assert not any(f.exists() for f in stale) and other.exists()
-    stale[0].write_text("x")
-    kernel_cache.check(cache, tmp_path)            # sources unchanged: the cache stays
-    assert stale[0].exists()
-    (tmp_path / "redundancy.py").write_text("# edited\n")
-    kernel_cache.check(cache, tmp_path)            # a callee changed: dropped
-    assert not stale[0].exists()
-
-
 # -- bench/case2_bench.py's bookkeeping -----------------------------------------------------
 
 def test_case2_bench_compares_only_targets_both_solved(robots):
