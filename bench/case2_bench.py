@@ -45,12 +45,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ik_bench import (_git_state, _loadavg, _version, fk_agreement,  # noqa: E402
                       sample_problems)
 
-from ros2_residual_ik import Solver, kinematics, load_robot, redundancy  # noqa: E402
-from ros2_residual_ik.config import find_robot_config  # noqa: E402
-from ros2_residual_ik.objectives import make_objective  # noqa: E402
+from ros2_residual_ik.model import kinematics  # noqa: E402
+from ros2_residual_ik.ik import redundancy  # noqa: E402
+from ros2_residual_ik import Solver, load_robot  # noqa: E402
+from ros2_residual_ik.model.config import find_robot_config  # noqa: E402
+from ros2_residual_ik.ik.objectives import make_objective  # noqa: E402
 from ros2_residual_ik.oracle import check_solution  # noqa: E402
-from ros2_residual_ik.transforms import matrix_to_quaternion  # noqa: E402
-from ros2_residual_ik.urdf import robot_to_urdf  # noqa: E402
+from ros2_residual_ik.model.transforms import matrix_to_quaternion  # noqa: E402
+from ros2_residual_ik.model.urdf import robot_to_urdf  # noqa: E402
 
 ROBOTS = ("panda", "iiwa14", "seed_7dof")
 OBJECTIVES = ("M1", "M2", "M3", "paper")

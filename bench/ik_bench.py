@@ -23,7 +23,7 @@ A sample succeeds when
 
 Peers, when installed (they are optional bench extras): TRAC-IK through the ``pytracik``
 wheel, and the Robotics Toolbox's C++ ``ik_LM``. Both get the same kinematics through the
-URDF of ``ros2_residual_ik.urdf.robot_to_urdf``, checked against our FK before use, and the
+URDF of ``ros2_residual_ik.model.urdf.robot_to_urdf``, checked against our FK before use, and the
 same tolerance: RTB's tol bounds E = 1/2 e^T e, so tol = 1/2 (1e-5)^2; TRAC-IK bounds each
 twist component by eps, so eps = 1e-5/sqrt(3) makes its test imply the 1e-5 norm. The
 solvers take turns in blocks of ``--block`` targets (50; the order rotates), so that the
@@ -55,10 +55,10 @@ try:
 except ImportError:  # run from a checkout without the package installed
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from ros2_residual_ik import Solver, load_robot  # noqa: E402
-from ros2_residual_ik.config import find_robot_config  # noqa: E402
+from ros2_residual_ik.model.config import find_robot_config  # noqa: E402
 from ros2_residual_ik.oracle import check_solution, pose_errors  # noqa: E402
-from ros2_residual_ik.transforms import matrix_to_quaternion  # noqa: E402
-from ros2_residual_ik.urdf import robot_to_urdf  # noqa: E402
+from ros2_residual_ik.model.transforms import matrix_to_quaternion  # noqa: E402
+from ros2_residual_ik.model.urdf import robot_to_urdf  # noqa: E402
 
 #: Real URDFs (names from real_urdfs.ARMS): the four the issue measured, two with
 #: continuous joints, a 7-joint arm on a mobile base, an industrial 6R and a 5-joint arm.

@@ -14,8 +14,9 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from ros2_residual_ik import load_robot, steps  # noqa: E402
-from ros2_residual_ik.solver import Solver  # noqa: E402
+from ros2_residual_ik.ik import steps  # noqa: E402
+from ros2_residual_ik import load_robot  # noqa: E402
+from ros2_residual_ik.ik.solver import Solver  # noqa: E402
 
 
 def numpy_iteration(robot, q, T_target):

@@ -57,7 +57,7 @@ sys.path.insert(0, ROOT)
 import numpy as np  # noqa: E402
 
 from ros2_residual_ik.oracle import check_solution, limit_excess, pose_matrix  # noqa: E402
-from ros2_residual_ik.solver import MODES  # noqa: E402
+from ros2_residual_ik.ik.solver import MODES  # noqa: E402
 from ros2_residual_ik.ros.guard import RATE_SLACK  # noqa: E402
 
 CONFIG = os.path.join(ROOT, "config", "panda.yaml")

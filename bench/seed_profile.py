@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ik_bench import resolve_robot, sample_problems  # noqa: E402
 
 from ros2_residual_ik import Solver  # noqa: E402
-from ros2_residual_ik.seeds import ROTATION_WEIGHT, SeedTable, seed_table  # noqa: E402
+from ros2_residual_ik.ik.seeds import ROTATION_WEIGHT, SeedTable, seed_table  # noqa: E402
 
 DEFAULT_ROBOTS = ("ur5", "panda", "iiwa14", "puma560", "kinova", "tiago", "kr16", "so101")
 

@@ -47,7 +47,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from ros2_residual_ik import load_robot  # noqa: E402
-from ros2_residual_ik.config import find_robot_config  # noqa: E402
+from ros2_residual_ik.model.config import find_robot_config  # noqa: E402
 from ros2_residual_ik.ros.conversions import pose_stamped_from_matrix  # noqa: E402
 from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController  # noqa: E402
 from ros2_residual_ik_interfaces.srv import SolveIK  # noqa: E402

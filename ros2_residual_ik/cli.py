@@ -7,13 +7,13 @@ import sys
 
 import numpy as np
 
-from . import paper
-from .config import find_robot_config, load_robot
+from .ik import paper
+from .model.config import find_robot_config, load_robot
 from .errors import IKError
-from .parsing import parse_numbers, parse_pose
+from .model.parsing import parse_numbers, parse_pose
 from .ros import client
-from .solver import MODES, Solver
-from .transforms import pose_to_matrix
+from .ik.solver import MODES, Solver
+from .model.transforms import pose_to_matrix
 
 EXIT_OK = 0
 EXIT_NO_SOLUTION = 1

@@ -104,8 +104,8 @@ python - "$WORK/call.json" <<'EOF' || { cat "$WORK/node.log" >&2; fail "the node
 import json
 import sys
 
-from ros2_residual_ik import paper
-from ros2_residual_ik.config import find_robot_config, load_robot
+from ros2_residual_ik.ik import paper
+from ros2_residual_ik.model.config import find_robot_config, load_robot
 from ros2_residual_ik.oracle import check_solution
 
 d = json.load(open(sys.argv[1]))

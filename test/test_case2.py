@@ -9,8 +9,8 @@ from scipy.optimize import LinearConstraint, minimize, minimize_scalar
 from scipy.spatial.transform import Rotation
 
 from ros2_residual_ik import InvalidOptionError, solve
-from ros2_residual_ik.config import robot_from_parameters
-from ros2_residual_ik.objectives import make_objective
+from ros2_residual_ik.model.config import robot_from_parameters
+from ros2_residual_ik.ik.objectives import make_objective
 from support.case2 import case2_correction
 
 SEVEN_DOF = ["panda", "iiwa14", "seed_7dof"]
@@ -325,8 +325,9 @@ def test_euler_residual_with_broyden_is_refused(robots):
 def test_euler_jacobian_matches_the_residual(robots):
     """The analytic Jacobian for eq. 5 equals -dr/dq by central differences wherever the
     tilt is not near zero (the residual is singular there)."""
-    from ros2_residual_ik import kinematics, steps
-    from ros2_residual_ik.residuals import EULER
+    from ros2_residual_ik.model import kinematics
+    from ros2_residual_ik.ik import steps
+    from ros2_residual_ik.ik.residuals import EULER
     robot = robots["panda"]
     rng = np.random.default_rng(20)
     chain = (robot.origins, robot.tip, robot.axes, robot.types,
@@ -466,7 +467,7 @@ def test_compiled_clock_is_perf_counter():
     """The kernels compare deadlines from time.perf_counter() with clock.monotonic()."""
     import time
 
-    from ros2_residual_ik.clock import monotonic
+    from ros2_residual_ik.ik.clock import monotonic
     for _ in range(100):
         a = time.perf_counter()
         b = monotonic()
@@ -478,7 +479,8 @@ def test_compiled_clock_is_perf_counter():
 def test_attempt_stops_at_a_past_deadline(robots, case2):
     """An attempt whose deadline has passed stops before its first step (outcome
     DEADLINE), and the solve reports a timeout with the best effort within the limits."""
-    from ros2_residual_ik import Solver, steps
+    from ros2_residual_ik.ik import steps
+    from ros2_residual_ik import Solver
     robot = robots["panda"]
     solver = Solver(robot, objective="M3" if case2 else None)
     p = solver._problem

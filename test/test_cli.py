@@ -6,7 +6,7 @@ import pytest
 
 from conftest import assert_solution, config_path
 from ros2_residual_ik import cli, load_robot
-from ros2_residual_ik.transforms import matrix_to_pose, pose_to_matrix
+from ros2_residual_ik.model.transforms import matrix_to_pose, pose_to_matrix
 
 
 def run(capsys, *argv):

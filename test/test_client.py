@@ -11,13 +11,13 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from conftest import ros_import
-from ros2_residual_ik import paper
+from ros2_residual_ik.ik import paper
 from ros2_residual_ik.errors import InvalidTargetError
-from ros2_residual_ik.parsing import ParseError, parse_joint_names, parse_numbers, parse_pose
+from ros2_residual_ik.model.parsing import ParseError, parse_joint_names, parse_numbers, parse_pose
 from ros2_residual_ik.ros import client
 from ros2_residual_ik.ros.client import ClientError, build_call_request, build_parser, send_plan
-from ros2_residual_ik.transforms import (matrix_to_quaternion, normalize_quaternion,
-                                         quaternion_to_matrix)
+from ros2_residual_ik.model.transforms import (matrix_to_quaternion, normalize_quaternion,
+                                               quaternion_to_matrix)
 
 
 def rotation_to_quaternion(m):

@@ -10,7 +10,7 @@ import pytest
 from conftest import assert_solution, assert_within_limits
 from ros2_residual_ik import (InvalidOptionError, InvalidSeedError, InvalidTargetError, Status,
                               solve)
-from ros2_residual_ik.config import robot_from_parameters
+from ros2_residual_ik.model.config import robot_from_parameters
 from ros2_residual_ik.oracle import pose_errors
 
 PI = math.pi
@@ -39,7 +39,7 @@ def axis_angle(u, t):
 
 
 def residual_of(kind, Rt, Ra=np.eye(3), pa=np.zeros(3), pt=np.zeros(3)):
-    from ros2_residual_ik.residuals import RESIDUALS, residual
+    from ros2_residual_ik.ik.residuals import RESIDUALS, residual
     r = np.empty(6)
     angle = residual(np.ascontiguousarray(Ra, float), np.asarray(pa, float),
                      np.ascontiguousarray(Rt, float), np.asarray(pt, float),
@@ -197,8 +197,8 @@ def test_case2_correction_solves_the_linearised_residual(robots):
     """Eqs. 18-20 in this convention: dR = a + b dA with a = (J^R)^-1 r and
     b = -(J^R)^-1 J^A; the assembled correction satisfies J d = r for any dA, and the
     one Case 2 picks also does."""
-    from ros2_residual_ik.objectives import make_objective
-    from ros2_residual_ik.redundancy import solve_reduced
+    from ros2_residual_ik.ik.objectives import make_objective
+    from ros2_residual_ik.ik.redundancy import solve_reduced
     from support.case2 import case2_correction
     robot = robots["panda"]
     rng = np.random.default_rng(3)
@@ -225,7 +225,7 @@ def test_a_joint_on_its_limit_pushed_outward_is_held():
     """bounded_correction: joint 2 sits on its upper limit and the Newton correction
     pushes it further out, so its column is dropped and the other six joints make the
     whole correction."""
-    from ros2_residual_ik.steps import bounded_correction, newton_correction
+    from ros2_residual_ik.ik.steps import bounded_correction, newton_correction
     rng = np.random.default_rng(8)
     J = rng.normal(size=(6, 7))
     r = rng.normal(size=6)
@@ -248,7 +248,7 @@ def test_a_joint_on_its_limit_pushed_outward_is_held():
 def test_stall_and_local_minimum_tests_with_hand_values():
     """Stall: at every window-th iteration, G not halved since the last check. Eq. 34:
     G >= xi |g| means a local minimum."""
-    from ros2_residual_ik.steps import local_minimum, stalled
+    from ros2_residual_ik.ik.steps import local_minimum, stalled
     assert stalled(8, 0.6, 1.0, 8) and not stalled(8, 0.4, 1.0, 8)
     assert not stalled(7, 0.9, 1.0, 8) and not stalled(0, 1.0, 1.0, 8)
     assert stalled(6, 0.9, 1.0, 6) and not stalled(8, 0.9, 1.0, 6)
@@ -337,7 +337,7 @@ def test_motion_time_against_hand_values():
     values worked out by hand. v = 2, a = 10: the ramps take 0.2 s and cover 0.4 rad.
     1 rad: 0.2 + 0.3 cruising + 0.2 = 0.7 s. 0.1 rad: a triangle, 2 sqrt(0.1 / 10) = 0.2 s.
     0.4 rad: both, 0.4 s."""
-    from ros2_residual_ik.objectives import make_objective, motion_time
+    from ros2_residual_ik.ik.objectives import make_objective, motion_time
     for d, tau in ((1.0, 0.7), (-1.0, 0.7), (0.1, 0.2), (0.4, 0.4), (0.0, 0.0)):
         assert motion_time(d, 2.0, 10.0) == pytest.approx(tau, abs=1e-15)
     # Table I's wrist joint: v = 10, a = 25, ramps 0.4 s over 4 rad; 1 rad is a triangle

@@ -7,7 +7,7 @@ import numpy as np
 from conftest import CONFIG, assert_solution
 
 from ros2_residual_ik import Settings, Solver, load_robot, solve
-from ros2_residual_ik.paper import PAPER_SETTINGS
+from ros2_residual_ik.ik.paper import PAPER_SETTINGS
 
 
 def test_the_default_residual_is_the_rotation_vector():

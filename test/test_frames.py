@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from ros2_residual_ik.frames import (DisconnectedFramesError, ExtrapolationError,
-                                     FrameBuffer, FrameTransformError, UnknownFrameError)
+from ros2_residual_ik.model.frames import (DisconnectedFramesError, ExtrapolationError,
+                                           FrameBuffer, FrameTransformError, UnknownFrameError)
 
 
 def reference(xyz, quat):

@@ -314,7 +314,7 @@ def test_dds_smoke_fuzzed_requests_with_garbage_on_the_topics(context):
                           cli_args=["--ros-args", "--params-file", CONFIG],
                           parameter_overrides=FRAME_OVERRIDES + [
                               Parameter(k, value=v) for k, v in
-                              __import__("ros2_residual_ik.config", fromlist=["x"])
+                              __import__("ros2_residual_ik.model.config", fromlist=["x"])
                               .read_parameter_file(CONFIG).items()])
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)

@@ -11,7 +11,7 @@ import uuid
 from pathlib import Path
 
 from conftest import ROOT
-from ros2_residual_ik import kernel_cache
+from ros2_residual_ik.ik import kernel_cache
 
 
 def plant(folder, names):
@@ -115,8 +115,8 @@ def test_importing_the_package_checks_nothing_until_a_solver_is_built():
     """No import side effect: importing every module leaves the check undone (no cache
     file can go); the first Solver runs it, before its kernels load."""
     code = textwrap.dedent("""
-        import ros2_residual_ik, ros2_residual_ik.steps, ros2_residual_ik.speed_mode
-        from ros2_residual_ik import kernel_cache
+        import ros2_residual_ik, ros2_residual_ik.ik.steps, ros2_residual_ik.ik.speed_mode
+        from ros2_residual_ik.ik import kernel_cache
         print(kernel_cache._checked)
         from ros2_residual_ik import Joint, Robot, Solver
         Solver(Robot([Joint("a", "revolute")]), restart_seeds="random")

@@ -8,8 +8,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ros2_residual_ik import ConfigError, EmptyChainError, Joint, Robot, load_robot
-from ros2_residual_ik.config import read_parameter_file, robot_from_parameters
-from ros2_residual_ik.robot import xyz_rpy_transform
+from ros2_residual_ik.model.config import read_parameter_file, robot_from_parameters
+from ros2_residual_ik.model.robot import xyz_rpy_transform
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "config")
 ROBOT_FILES = sorted(glob.glob(os.path.join(CONFIG, "*.yaml")))

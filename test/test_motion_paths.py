@@ -9,8 +9,8 @@ import pytest
 
 from conftest import assert_solution, config_path, rest_to_rest_time
 from ros2_residual_ik import Joint, Robot, Solver
-from ros2_residual_ik.config import read_parameter_file, robot_from_parameters
-from ros2_residual_ik.planning import PlanningError, PlanningSettings, plan_motion
+from ros2_residual_ik.model.config import read_parameter_file, robot_from_parameters
+from ros2_residual_ik.motion.planning import PlanningError, PlanningSettings, plan_motion
 
 
 def turntable():

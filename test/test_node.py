@@ -31,10 +31,10 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from ros2_residual_ik import load_robot, solve  # noqa: E402
-from ros2_residual_ik.config import read_parameter_file  # noqa: E402
+from ros2_residual_ik.model.config import read_parameter_file  # noqa: E402
 from ros2_residual_ik.oracle import pose_errors as oracle_pose_errors  # noqa: E402
 from ros2_residual_ik.ros.node import ResidualIKNode  # noqa: E402
-from ros2_residual_ik.jtc_model import JointTrajectoryControllerModel, Message  # noqa: E402
+from ros2_residual_ik.motion.jtc_model import JointTrajectoryControllerModel, Message  # noqa: E402
 from ros2_residual_ik.ros.conversions import pose_stamped_from_matrix  # noqa: E402
 
 SolveIK = srv.SolveIK

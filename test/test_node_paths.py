@@ -19,7 +19,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E
 from std_msgs.msg import String  # noqa: E402
 
 from ros2_residual_ik import load_robot  # noqa: E402
-from ros2_residual_ik.config import read_parameter_file  # noqa: E402
+from ros2_residual_ik.model.config import read_parameter_file  # noqa: E402
 from test_node import (C, CONFIG, Q_HOME, Harness, assert_good_solution,  # noqa: E402
                        check_controller_rules, goal, request_for, wait_for)
 

@@ -12,10 +12,10 @@ from conftest import ROOT
 sys.path.insert(0, os.path.join(ROOT, "bench"))
 import ik_bench as benchmark  # noqa: E402  (bench/ is a tool folder, not a package)
 from ros2_residual_ik import load_robot  # noqa: E402
-from ros2_residual_ik.config import find_robot_config  # noqa: E402
+from ros2_residual_ik.model.config import find_robot_config  # noqa: E402
 from ros2_residual_ik.oracle import check_solution, limit_violation, pose_errors  # noqa: E402
-from ros2_residual_ik.transforms import matrix_to_quaternion as rotation_to_quaternion  # noqa: E402
-from ros2_residual_ik.robot import joint_transform  # noqa: E402
+from ros2_residual_ik.model.transforms import matrix_to_quaternion as rotation_to_quaternion  # noqa: E402
+from ros2_residual_ik.model.robot import joint_transform  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -110,7 +110,7 @@ def test_robot_files_are_found_through_the_ament_index(tmp_path, monkeypatch):
     """An install tree's share/ros2_residual_ik/config is among the places searched, as
     colcon installs it, wherever the command runs from."""
     pytest.importorskip("ament_index_python")  # a ROS wheel; the core runs without it
-    from ros2_residual_ik.config import config_dirs
+    from ros2_residual_ik.model.config import config_dirs
     prefix = tmp_path / "install" / PACKAGE
     (prefix / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True)
     (prefix / "share" / "ament_index" / "resource_index" / "packages" / PACKAGE).touch()

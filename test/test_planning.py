@@ -7,7 +7,7 @@ from conftest import assert_solution, assert_within_limits
 from ros2_residual_ik import InvalidOptionError, Solver
 from ros2_residual_ik.errors import IKError
 from ros2_residual_ik.oracle import pose_errors
-from ros2_residual_ik.planning import PlanningError, PlanningSettings, plan_motion
+from ros2_residual_ik.motion.planning import PlanningError, PlanningSettings, plan_motion
 
 
 @pytest.fixture(scope="module")

@@ -28,7 +28,7 @@ from real_urdfs import (  # noqa: E402
 
 from ros2_residual_ik import ConfigError, EmptyChainError, load_robot, solve  # noqa: E402
 from ros2_residual_ik.oracle import pose_errors  # noqa: E402
-from ros2_residual_ik.urdf import URDFWarning  # noqa: E402
+from ros2_residual_ik.model.urdf import URDFWarning  # noqa: E402
 
 MISSING = [p for p in PACKAGES if not installed(p)]
 pytestmark = pytest.mark.skipif(bool(MISSING), reason=f"{MISSING} not installed "
@@ -180,7 +180,7 @@ def test_every_chain_of_every_packaged_urdf_loads_or_is_refused_with_a_fix(packa
 
 # -- what these files exercise ----------------------------------------------------------
 def test_puma560_velocity_zero_warns_and_times_with_the_default_or_the_override():
-    from ros2_residual_ik.urdf import DEFAULT_MAX_VELOCITY
+    from ros2_residual_ik.model.urdf import DEFAULT_MAX_VELOCITY
     path = urdf_path(next(a for a in ARMS if a.name == "puma560"))
     with pytest.warns(URDFWarning, match=r"velocity limit 0.*j1, j2, j3, j4, j5, j6"):
         robot = load_robot(path, base_link="link1", tip_link="link7")

@@ -32,7 +32,7 @@ sys.path.insert(0, os.path.join(ROOT, "bench"))
 import robustness as rules  # noqa: E402
 import ros2_residual_ik.ros.node as node_module  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
-from ros2_residual_ik.config import read_parameter_file, robot_from_parameters  # noqa: E402
+from ros2_residual_ik.model.config import read_parameter_file, robot_from_parameters  # noqa: E402
 from ros2_residual_ik.oracle import pose_matrix  # noqa: E402
 from ros2_residual_ik_interfaces.srv import SolveIK  # noqa: E402
 

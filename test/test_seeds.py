@@ -1,4 +1,4 @@
-"""Restart seeds from a coarse sampling of the workspace (ros2_residual_ik.seeds): the
+"""Restart seeds from a coarse sampling of the workspace (ros2_residual_ik.ik.seeds): the
 nearest samples are found exactly, the table is reproducible, and the solver uses it
 without giving up the user's seed when that seed is near."""
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 from conftest import assert_solution
 
 from ros2_residual_ik import Solver
-from ros2_residual_ik.seeds import NEAREST, SeedTable, nearest, seed_table
+from ros2_residual_ik.ik.seeds import NEAREST, SeedTable, nearest, seed_table
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +69,7 @@ def test_a_robot_s_table_is_built_once_on_first_use_also_from_threads():
 
 
 def test_restarts_start_from_the_nearest_samples_then_random(panda):
-    from ros2_residual_ik.solver import _Starts
+    from ros2_residual_ik.ik.solver import _Starts
     table = seed_table(panda)
     rng = np.random.default_rng(2)
     for _ in range(10):
@@ -91,7 +91,7 @@ def test_restarts_start_from_the_nearest_samples_then_random(panda):
 
 
 def test_without_a_seed_a_far_mid_limits_goes_after_the_nearest_sample(panda):
-    from ros2_residual_ik.solver import _Starts
+    from ros2_residual_ik.ik.solver import _Starts
     table = seed_table(panda)
     rng = np.random.default_rng(4)
     swaps = 0

@@ -9,8 +9,8 @@ from conftest import SHIPPED, assert_solution, assert_within_limits, config_path
 from ros2_residual_ik import (ConfigError, EmptyChainError, InvalidOptionError,
                               InvalidSeedError, InvalidTargetError, Joint, Robot, Status,
                               load_robot, solve)
-from ros2_residual_ik.config import robot_from_parameters
-from ros2_residual_ik.objectives import make_objective
+from ros2_residual_ik.model.config import robot_from_parameters
+from ros2_residual_ik.ik.objectives import make_objective
 
 
 def targets(robot, count, seed=0):
@@ -109,7 +109,7 @@ def test_fewer_than_six_joints_give_the_least_squares_solution():
     """n = 3 < 6 and a target out of the plane: eq. 15's least-squares correction drives
     the solver to a stationary point of G, the same minimum scipy's least squares finds."""
     from scipy.optimize import least_squares
-    from ros2_residual_ik.residuals import ROTVEC, residual
+    from ros2_residual_ik.ik.residuals import ROTVEC, residual
     robot = planar_3r()
     T = robot.fk([0.3, 0.5, -0.4])
     T[2, 3] = 0.2                          # 0.2 above the plane: unreachable exactly
@@ -192,7 +192,7 @@ def test_case2_on_a_robot_with_two_redundant_joints():
 def test_paper_example(robots):
     """Section V: theta(0) to FK(theta(1)) with objective 45 converges to G < 1e-10 within
     the limits. The paper reports 13 iterations; we report ours beside it."""
-    from ros2_residual_ik import paper
+    from ros2_residual_ik.ik import paper
     robot = robots["seed_7dof"]
     out = paper.run(robot)
     res = out["result"]

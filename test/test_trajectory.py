@@ -7,11 +7,11 @@ from hypothesis import strategies as st
 from ruckig import InputParameter, Ruckig
 from ruckig import Trajectory as RuckigTrajectory
 
-from ros2_residual_ik.trajectory import (MotionLimits, MotionState, TrajectoryError,
-                                         brake_motion, cartesian_waypoints, interpolate_pose,
-                                         joint_motion, path_motion, pose_distance, quintic,
-                                         sample_times)
-from ros2_residual_ik.transforms import matrix_to_quaternion, quaternion_to_matrix, slerp
+from ros2_residual_ik.motion.trajectory import (MotionLimits, MotionState, TrajectoryError,
+                                                brake_motion, cartesian_waypoints, interpolate_pose,
+                                                joint_motion, path_motion, pose_distance, quintic,
+                                                sample_times)
+from ros2_residual_ik.model.transforms import matrix_to_quaternion, quaternion_to_matrix, slerp
 
 LIMITS = MotionLimits.of(7, [2.0, 2.0, 2.0, 2.0, 10.0, 10.0, 10.0],
                          [10.0, 10.0, 10.0, 10.0, 25.0, 25.0, 25.0],
@@ -263,7 +263,7 @@ def test_inside_a_microsecond_segment_the_state_is_the_cubic_not_float_noise():
     float error (~1e-16 of ~1 rad) over h = 2 us became ~1e-2 of acceleration, and a
     motion planned from such a state started above the limit (test_fuzz found it at 5e-5
     over). Inside a segment that short the state is the constant-jerk cubic of the knots."""
-    from ros2_residual_ik.trajectory import TINY_SEGMENT, Trajectory
+    from ros2_residual_ik.motion.trajectory import TINY_SEGMENT, Trajectory
     h = 2e-6
     p0, v0, a0, j = 1.234567890123, 0.8, 14.99, 7500.0
 

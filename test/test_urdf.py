@@ -19,9 +19,9 @@ from ros2_residual_ik import (
     load_robot,
     solve,
 )
-from ros2_residual_ik.config import robot_from_parameters
-from ros2_residual_ik.robot import JERK_PER_ACCELERATION, rpy_matrix, xyz_rpy_transform
-from ros2_residual_ik.urdf import (
+from ros2_residual_ik.model.config import robot_from_parameters
+from ros2_residual_ik.model.robot import JERK_PER_ACCELERATION, rpy_matrix, xyz_rpy_transform
+from ros2_residual_ik.model.urdf import (
     DEFAULT_MAX_ACCELERATION,
     DEFAULT_MAX_VELOCITY,
     URDFWarning,
@@ -31,7 +31,7 @@ from ros2_residual_ik.urdf import (
 )
 
 # URDFWarnings (defaults taken for what IK does not need) are asserted where they matter.
-pytestmark = pytest.mark.filterwarnings("ignore::ros2_residual_ik.urdf.URDFWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::ros2_residual_ik.model.urdf.URDFWarning")
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "config")
 ROBOT_FILES = sorted(glob.glob(os.path.join(CONFIG, "*.yaml")))
 

@@ -8,7 +8,7 @@ Two subcommands, registered on an argparse subparsers object by ``add_client_com
 ``send-target``
     Publish geometry_msgs/PoseStamped targets (teleoperation input) once or as a stream.
 
-The text parsers (``ros2_residual_ik.parsing``) need no ROS; rclpy and the message
+The text parsers (``ros2_residual_ik.model.parsing``) need no ROS; rclpy and the message
 packages are imported only when a command runs, so a missing ROS is a one-line error.
 
 Exit codes: 0 success; 1 the node answered but found no solution; 2 bad arguments;
@@ -22,12 +22,12 @@ import sys
 import time
 from pathlib import Path
 
-from .. import paper
-from ..config import find_robot_config, load_robot
+from ..ik import paper
+from ..model.config import find_robot_config, load_robot
 from ..errors import ConfigError
-from ..parsing import ParseError, parse_joint_names, parse_numbers, parse_pose
-from ..solver import MODES
-from ..transforms import matrix_to_pose
+from ..model.parsing import ParseError, parse_joint_names, parse_numbers, parse_pose
+from ..ik.solver import MODES
+from ..model.transforms import matrix_to_pose
 
 EXIT_OK = 0
 EXIT_NO_SOLUTION = 1

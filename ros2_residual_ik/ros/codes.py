@@ -8,7 +8,7 @@ which says how to build it.
 from __future__ import annotations
 
 from ..errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTargetError
-from ..planning import PlanningError
+from ..motion.planning import PlanningError
 
 INTERFACE_PACKAGE = "ros2_residual_ik_interfaces"
 

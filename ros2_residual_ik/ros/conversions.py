@@ -11,9 +11,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..errors import ConfigError, InvalidSeedError, InvalidTargetError
-from ..robot import Robot
-from ..trajectory import Trajectory
-from ..transforms import matrix_to_pose, normalize_quaternion, pose_to_matrix
+from ..model.robot import Robot
+from ..motion.trajectory import Trajectory
+from ..model.transforms import matrix_to_pose, normalize_quaternion, pose_to_matrix
 
 
 def matrix_from_pose(pose: Pose) -> tuple[np.ndarray, str]:

@@ -19,8 +19,8 @@ import numpy as np
 
 from ..errors import IKError
 from ..oracle import limit_excess, pose_matrix_fast, rotation_angle
-from ..robot import Robot
-from ..settings import Settings
+from ..model.robot import Robot
+from ..model.settings import Settings
 
 # Rounding allowance on top of the tolerance: the guard's pose (scipy) and the solver's
 # (transforms) differ by a few ulps, which must not turn an answer at the edge of the

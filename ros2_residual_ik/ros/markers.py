@@ -11,7 +11,7 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..transforms import matrix_to_pose
+from ..model.transforms import matrix_to_pose
 
 NAMESPACE = "residual_ik"
 TARGET, REACHED, ERROR_LINE, TEXT = range(4)

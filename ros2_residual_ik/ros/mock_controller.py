@@ -26,9 +26,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..config import find_robot_config, load_robot
+from ..model.config import find_robot_config, load_robot
 from ..errors import ConfigError
-from ..jtc_model import JointTrajectoryControllerModel, Message, TrajectoryRejected
+from ..motion.jtc_model import JointTrajectoryControllerModel, Message, TrajectoryRejected
 from . import parameters
 
 NODE_NAME = "mock_joint_trajectory_controller"

@@ -53,16 +53,15 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from ..config import config_dirs, robot_from_parameters
-from ..errors import (ConfigError, IKError, InvalidOptionError, InvalidSeedError,
-                      InvalidTargetError)
-from ..frames import FrameTransformError
+from ..model.config import config_dirs, robot_from_parameters
+from ..errors import ConfigError, IKError, InvalidOptionError, InvalidSeedError
+from ..model.frames import FrameTransformError
 from ..oracle import pose_errors
-from ..urdf import URDFWarning
-from ..planning import CommandTimeline, PlanningError, plan_motion
-from ..robot import Robot
-from ..solver import MODES, Solver, check_seed
-from ..trajectory import MotionState
+from ..model.urdf import URDFWarning
+from ..motion.planning import CommandTimeline, plan_motion
+from ..model.robot import Robot
+from ..ik.solver import MODES, Solver, check_seed
+from ..motion.trajectory import MotionState
 from . import diagnostics, parameters
 from .codes import CODE_NAMES, Codes, RequestError, SolveIK, request_error
 from .conversions import (fixed_frames_from_parameters, joint_state_size_error,

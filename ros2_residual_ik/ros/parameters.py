@@ -15,8 +15,8 @@ from typing import Any, Callable, Optional
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
-from ..planning import POINTS, PlanningSettings
-from ..settings import SETTING_NAMES, Settings
+from ..motion.planning import POINTS, PlanningSettings
+from ..model.settings import SETTING_NAMES, Settings
 
 Check = Callable[[Any], Optional[str]]
 

@@ -17,9 +17,9 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..frames import (DisconnectedFramesError, ExtrapolationError, FrameBuffer,
-                      FrameTransformError, UnknownFrameError)
-from ..transforms import pose_to_matrix
+from ..model.frames import (DisconnectedFramesError, ExtrapolationError, FrameBuffer,
+                            FrameTransformError, UnknownFrameError)
+from ..model.transforms import pose_to_matrix
 
 # tf2_ros's listener profiles (tf2_ros/qos.py)
 TF_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 import re
 
-from .errors import IKError, InvalidTargetError
+from ..errors import IKError, InvalidTargetError
 from .transforms import normalize_quaternion
 
 _SEPARATORS = re.compile(r"[\s,;]+")

@@ -22,7 +22,8 @@ import weakref
 import numpy as np
 from numba import njit
 
-from . import kernel_cache, kinematics
+from ..model import kinematics
+from . import kernel_cache
 
 #: Samples per robot: the nearest of 2048 converged on 82-93 % of first attempts on six
 #: arms, of 1024 1-3 points less often, of 4096 0-4 points more often for twice the

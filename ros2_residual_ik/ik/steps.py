@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 from .clock import monotonic
-from .kinematics import fk_into
+from ..model.kinematics import fk_into
 from .linalg import cholesky_into, cholesky_solve_in_place
 from .objectives import objective_value
 from .redundancy import partitioned_correction

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ConfigError, EmptyChainError
+from ..errors import ConfigError, EmptyChainError
 from .robot import Joint, xyz_rpy_transform
 
 #: Acceleration limit given to every joint read from a URDF (which cannot state one).
@@ -469,7 +469,7 @@ def robot_to_urdf(robot, name=None, effort=0.0):
 
     root = ET.Element("robot", name=str(name or robot.name))
     root.append(ET.Comment(
-        " Written by ros2_residual_ik.urdf.robot_to_urdf. Acceleration limits (not "
+        " Written by ros2_residual_ik.model.urdf.robot_to_urdf. Acceleration limits (not "
         "expressible in URDF): " + ", ".join(f"{j.name}={float(a)!r}" for j, a in
                                              zip(robot.joints, robot.max_acceleration))
         + " "))

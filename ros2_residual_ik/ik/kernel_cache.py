@@ -24,11 +24,11 @@ from typing import Iterable, Optional, Union
 
 # modules whose kernels call, or are called from, another module's kernels (solver.py's
 # kernels call none, and numba itself invalidates them)
-KERNEL_MODULES = ("ros2_residual_ik.kinematics", "ros2_residual_ik.clock",
-                  "ros2_residual_ik.linalg", "ros2_residual_ik.objectives",
-                  "ros2_residual_ik.redundancy", "ros2_residual_ik.residuals",
-                  "ros2_residual_ik.seeds", "ros2_residual_ik.speed_mode",
-                  "ros2_residual_ik.steps")
+KERNEL_MODULES = ("ros2_residual_ik.model.kinematics", "ros2_residual_ik.ik.clock",
+                  "ros2_residual_ik.ik.linalg", "ros2_residual_ik.ik.objectives",
+                  "ros2_residual_ik.ik.redundancy", "ros2_residual_ik.ik.residuals",
+                  "ros2_residual_ik.ik.seeds", "ros2_residual_ik.ik.speed_mode",
+                  "ros2_residual_ik.ik.steps")
 _STAMP = "kernel-sources.sha256"
 
 Kernels = Iterable[Union[ModuleType, tuple]]

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from . import steps
-from .kinematics import workspace, wrap_continuous
+from ..model.kinematics import workspace, wrap_continuous
 from .clock import monotonic
 from .seeds import NEAREST, nearest, nearest_goes_first
 

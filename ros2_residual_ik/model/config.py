@@ -11,7 +11,7 @@ from typing import Optional
 import numpy as np
 import yaml
 
-from .errors import ConfigError, EmptyChainError
+from ..errors import ConfigError, EmptyChainError
 from .robot import Joint, Robot, dh_chain, joint_transform, xyz_rpy_transform
 from .settings import SETTING_NAMES
 from .urdf import complete, read_chain
@@ -23,7 +23,7 @@ PACKAGE = "ros2_residual_ik"
 def config_dirs() -> list[Path]:
     """Where the shipped robot files are: ./config, the source tree's config/, and the
     installed package's share/ros2_residual_ik/config (ament index, then sys.prefix)."""
-    dirs = [Path.cwd() / "config", Path(__file__).resolve().parent.parent / "config"]
+    dirs = [Path.cwd() / "config", Path(__file__).resolve().parents[2] / "config"]
     try:
         from ament_index_python.packages import get_package_share_directory
         dirs.append(Path(get_package_share_directory(PACKAGE)) / "config")

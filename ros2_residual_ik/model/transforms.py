@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from .errors import InvalidTargetError
+from ..errors import InvalidTargetError
 
 
 def normalize_quaternion(q) -> tuple[np.ndarray, float]:

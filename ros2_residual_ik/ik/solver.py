@@ -7,13 +7,14 @@ from typing import Any, Optional
 
 import numpy as np
 
-from . import kernel_cache, kinematics, speed_mode, steps
-from .errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTargetError
+from ..model import kinematics
+from . import kernel_cache, speed_mode, steps
+from ..errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTargetError
 from .objectives import Objective, make_objective
 from .residuals import RESIDUALS, ROTVEC, residual
-from .robot import Robot
+from ..model.robot import Robot
 from .seeds import seed_table
-from .settings import SETTING_NAMES, Settings
+from ..model.settings import SETTING_NAMES, Settings
 
 MODES = ("speed", "distance", "objective")
 RESTART_SEEDS = ("table", "random")

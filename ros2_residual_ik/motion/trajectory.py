@@ -17,7 +17,7 @@ from ruckig import ControlInterface, InputParameter, Result, Ruckig
 from scipy.interpolate import CubicSpline
 from ruckig import Trajectory as RuckigTrajectory
 
-from .transforms import matrix_to_quaternion, quaternion_to_matrix, slerp
+from ..model.transforms import matrix_to_quaternion, quaternion_to_matrix, slerp
 
 _EPS = 1e-12
 KNOT_MERGE = 1e-6   # [s] phase boundaries closer than this are one knot

@@ -20,7 +20,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .errors import IKError
+from ..errors import IKError
 from .transforms import normalize_quaternion, quaternion_to_matrix, slerp
 
 MAX_DEPTH = 1000   # tf2's MAX_GRAPH_DEPTH: a longer chain is a loop in the data

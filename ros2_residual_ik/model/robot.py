@@ -5,7 +5,7 @@ from typing import Optional
 import numpy as np
 
 from . import kinematics
-from .errors import ConfigError, EmptyChainError, InvalidSeedError
+from ..errors import ConfigError, EmptyChainError, InvalidSeedError
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic")
 # A joint without a published jerk limit gets max_jerk = this x max_acceleration [1/s]:

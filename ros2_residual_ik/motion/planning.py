@@ -8,8 +8,8 @@ from typing import Optional, Union
 
 import numpy as np
 
-from .errors import IKError
-from .solver import IKResult, Solver
+from ..errors import IKError
+from ..ik.solver import IKResult, Solver
 from .trajectory import (MotionLimits, MotionState, Trajectory, TrajectoryError,
                          brake_motion, cartesian_waypoints, joint_motion, path_motion)
 
