@@ -1,4 +1,6 @@
 """Named exceptions of the solver core. Every bad input raises one of these."""
+import difflib
+from typing import Optional
 
 
 class IKError(Exception):
@@ -30,3 +32,16 @@ class InvalidSeedError(IKError, ValueError):
 
 class InvalidOptionError(IKError, ValueError):
     """An unknown solver option, or a value outside its allowed range."""
+
+
+def nearest(name: str, known) -> Optional[str]:
+    """The name of ``known`` nearest ``name`` (difflib's ratio, at least 0.6), or None."""
+    match = difflib.get_close_matches(name, list(known), n=1)
+    return match[0] if match else None
+
+
+def closest(name: str, known) -> str:
+    """The end of an "unknown ..." message: "did you mean 'x'?" with the known name
+    nearest ``name``, or the known names when none is near."""
+    match = nearest(name, known)
+    return f"did you mean {match!r}?" if match else f"known: {', '.join(sorted(known))}"

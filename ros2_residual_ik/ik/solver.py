@@ -9,7 +9,7 @@ import numpy as np
 
 from ..model import kinematics
 from . import kernel_cache, speed_mode, steps
-from ..errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTargetError
+from ..errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTargetError, closest
 from .objectives import Objective, make_objective
 from .residuals import RESIDUALS, ROTVEC, residual
 from ..model.robot import Robot
@@ -54,10 +54,11 @@ class IKResult:
 def make_settings(robot: Robot, overrides: dict) -> "Settings":
     """Settings from the robot file's ``solver:`` map, then ``overrides``; validated."""
     values = {k: v for k, v in robot.solver_settings.items() if k in SETTING_NAMES}
-    unknown = set(overrides) - SETTING_NAMES
+    unknown = sorted(set(overrides) - SETTING_NAMES)
     if unknown:
-        raise InvalidOptionError(f"unknown solver option(s) {sorted(unknown)}; known: "
-                                 f"{sorted(SETTING_NAMES)}")
+        also = f" (also unknown: {', '.join(map(repr, unknown[1:]))})" if unknown[1:] else ""
+        raise InvalidOptionError(f"unknown solver option {unknown[0]!r}; "
+                                 f"{closest(unknown[0], SETTING_NAMES)}{also}")
     values.update({k: v for k, v in overrides.items() if v is not None or k in (
         "objective", "weights", "tolerances", "epsilon", "random_seed")})
     s = Settings(**values)

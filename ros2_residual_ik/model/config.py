@@ -11,13 +11,41 @@ from typing import Optional
 import numpy as np
 import yaml
 
-from ..errors import ConfigError, EmptyChainError
+from ..errors import ConfigError, EmptyChainError, closest, nearest
 from .robot import Joint, Robot, dh_chain, joint_transform, xyz_rpy_transform
 from .settings import SETTING_NAMES
 from .urdf import complete, read_chain
 
 KINEMATICS = ("dh", "modified_dh", "urdf")
 PACKAGE = "ros2_residual_ik"
+
+#: The robot-model keys of a robot file: what robot_from_parameters reads.
+ROBOT_KEYS = frozenset({
+    "kinematics", "robot_name", "base_frame", "tip_frame", "joint_names", "joint_types",
+    "dh_a", "dh_alpha", "dh_d", "dh_theta", "lower_limits", "upper_limits", "max_velocity",
+    "max_acceleration", "max_jerk", "joint_offsets", "base_xyz", "base_rpy", "tool_xyz",
+    "tool_rpy", "urdf_path", "robot_description", "joint_limits_path", "soft_limits"})
+#: The node's own parameters (ros/parameters.py's table, and ros/conversions' fixed
+#: frames), which the same file may set: load_robot leaves them to the node.
+#: test_unknown_settings.py holds this to the node's table.
+NODE_KEYS = frozenset({
+    "joint_state_timeout", "target_max_age", "max_request_timeout",
+    "teleop.approximate", "teleop.approximate_max_error",
+    "service.qos_depth", "service.workers", "service.queue_size", "service.max_queue_wait",
+    "limits.max_frame_id_length", "limits.max_joint_state_length",
+    "tf.enabled", "tf.cache_time", "tf.transform_tolerance",
+    "diagnostics.period", "diagnostics.hardware_id", "diagnostics.failure_ratio_warn",
+    "diagnostics.teleop_lag_warn", "diagnostics.teleop_lag_error",
+    "markers.enabled", "markers.scale",
+    "trajectory.sample_period", "trajectory.velocity_scaling",
+    "trajectory.acceleration_scaling", "trajectory.jerk_scaling", "trajectory.points",
+    "trajectory.replan_lead", "trajectory.state_tolerance", "trajectory.cartesian",
+    "trajectory.cartesian_step", "trajectory.cartesian_angle_step",
+    "trajectory.cartesian_max_waypoints", "trajectory.max_joint_jump",
+    "fixed_frames.names", "fixed_frames.poses"})
+#: Parameters of every ROS 2 node (rclpy's own), and their prefixes.
+ROS_KEYS = frozenset({"use_sim_time", "start_type_description_service"})
+ROS_PREFIXES = ("qos_overrides.",)
 
 
 def config_dirs() -> list[Path]:
@@ -195,7 +223,8 @@ def robot_from_parameters(params: dict, base_dir: str = ".") -> Robot:
     solver = {k[len("solver."):]: v for k, v in params.items() if k.startswith("solver.")}
     for key in solver:
         if key not in SETTING_NAMES:
-            raise ConfigError(f"unknown solver setting; known: {', '.join(sorted(SETTING_NAMES))}",
+            raise ConfigError("unknown solver setting; "
+                              + closest(f"solver.{key}", [f"solver.{k}" for k in SETTING_NAMES]),
                               f"solver.{key}")
     base_frame = str(params.get("base_frame", "base_link"))
     tip_frame = str(params.get("tip_frame", "tool0"))
@@ -277,11 +306,36 @@ def robot_from_parameters(params: dict, base_dir: str = ".") -> Robot:
                  solver_settings=solver)
 
 
+def known_keys() -> frozenset:
+    """Every key a robot file may hold: the robot model's, ``solver.<setting>``, the
+    node's own and ROS's (any key under ROS_PREFIXES too)."""
+    return ROBOT_KEYS | {f"solver.{k}" for k in SETTING_NAMES} | NODE_KEYS | ROS_KEYS
+
+
+def check_keys(keys, where: Optional[str] = None, spelling=lambda key: key) -> None:
+    """ConfigError for the first of ``keys`` (dotted names) that nobody reads, naming the
+    nearest known one as ``spelling`` writes keys (load_robot's keyword form), after
+    ``where`` (the file)."""
+    known = known_keys()
+    for key in keys:
+        if key in known or key.startswith(ROS_PREFIXES):
+            continue
+        match = nearest(key, known)
+        hint = f"did you mean {spelling(match)!r}?" if match else (
+            f"known: {', '.join(sorted(ROBOT_KEYS))}, solver.<option> (README: Options) "
+            "and the node's parameters")
+        err = ConfigError(f"{where + ': ' if where else ''}unknown setting "
+                          f"{spelling(key)!r}; {hint}")
+        err.parameter = key
+        raise err
+
+
 def load_robot(path, base_link: Optional[str] = None, tip_link: Optional[str] = None,
                **overrides) -> Robot:
     """A Robot from a ROS 2 parameter file, or from a URDF file with ``base_link`` and
     ``tip_link``. Keyword ``overrides`` replace parameters (dotted names allowed as
-    ``solver__tolerance``)."""
+    ``solver__tolerance``). A key of the file or an override that nobody reads (the
+    robot model, the solver, the node) is a ConfigError naming the nearest known one."""
     path = os.fspath(path)
     if path.lower().endswith(".urdf") or path.lower().endswith(".xml"):
         if not base_link or not tip_link:
@@ -292,11 +346,14 @@ def load_robot(path, base_link: Optional[str] = None, tip_link: Optional[str] = 
         base_dir = "."
     else:
         params = read_parameter_file(path)
+        check_keys(params, where=path)
         base_dir = os.path.dirname(os.path.abspath(path))
         if base_link:
             params["base_frame"] = base_link
         if tip_link:
             params["tip_frame"] = tip_link
+    check_keys([key.replace("__", ".") for key in overrides],
+               spelling=lambda key: key.replace(".", "__"))
     for key, value in overrides.items():
         params[key.replace("__", ".")] = value
     robot = robot_from_parameters(params, base_dir)
