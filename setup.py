@@ -27,7 +27,7 @@ setup(
     entry_points={
         "console_scripts": [
             "residual-ik = ros2_residual_ik.cli:main",
-            "residual_ik_node = ros2_residual_ik.ros.node:main",
+            "residual_ik_node = ros2_residual_ik.ros:main",
             "residual_ik_mock_controller = ros2_residual_ik.ros.mock_controller:main",
         ],
     },

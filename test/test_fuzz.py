@@ -44,7 +44,8 @@ from ros2_residual_ik.errors import InvalidSeedError, InvalidTargetError  # noqa
 from ros2_residual_ik.oracle import pose_matrix  # noqa: E402
 from ros2_residual_ik.ros.conversions import (joint_state_size_error,  # noqa: E402
                                               matrix_from_pose, seed_from_joint_state)
-from ros2_residual_ik.ros.node import JointStateCache, ResidualIKNode  # noqa: E402
+from ros2_residual_ik.ros.joint_states import JointStateCache  # noqa: E402
+from ros2_residual_ik.ros.node import ResidualIKNode  # noqa: E402
 
 SolveIK = srv.SolveIK
 CONFIG = os.path.join(ROOT, "config", "panda.yaml")
@@ -239,7 +240,7 @@ def fresh_state(node, q=None):
     msg = JointState()
     msg.name = list(NAMES)
     msg.position = [float(v) for v in (ROBOT.mid if q is None else q)]
-    node._on_joint_state(msg)
+    node.joint_states._on_joint_state(msg)
 
 
 @FUZZ
@@ -247,7 +248,7 @@ def fresh_state(node, q=None):
 def test_every_answer_is_documented_allowed_and_true(node, request):
     fresh_state(node)
     ctx = rules.Context(ROBOT, FRAMES, state_fresh=True)
-    response = node._serve(request, SolveIK.Response())
+    response = node.service.serve(request, SolveIK.Response())
     problems, facts = rules.answer_problems(ctx, request, response, over_dds=False)
     assert not problems, (problems, response.message[:300])
 
@@ -262,7 +263,7 @@ def test_the_fuzzed_requests_reach_every_code(node):
     @given(requests())
     def run(request):
         fresh_state(node)
-        seen.add(node._serve(request, SolveIK.Response()).error_code)
+        seen.add(node.service.serve(request, SolveIK.Response()).error_code)
     run()
     C = SolveIK.Response
     assert {C.SUCCESS, C.INVALID_GOAL_CONSTRAINTS, C.FRAME_TRANSFORM_FAILURE,
@@ -359,7 +360,7 @@ def test_dds_smoke_fuzzed_requests_with_garbage_on_the_topics(context):
             published = list(trajectories)
         for msg in published:
             assert not rules.trajectory_problems(ROBOT, msg)
-        stats = node.stats()
+        stats = node.health.stats()
         assert stats["service_calls"] == stats["service_answered"] >= len(codes)
         assert stats["guard_rejections"] == 0
         # and it still answers a plain request correctly

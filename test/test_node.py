@@ -58,7 +58,7 @@ class Harness:
     def __init__(self, context, **node_kwargs):
         self.context = context
         self.node = ResidualIKNode(context=context, **node_kwargs)
-        self.robot = self.node._robot
+        self.robot = self.node.robot
         # the executor main() uses: one thread, the solves on the node's worker threads
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
@@ -84,6 +84,9 @@ class Harness:
     def _on_traj(self, msg):
         with self.traj_lock:
             self.trajectories.append((time.monotonic(), msg))
+
+    def stats(self):
+        return self.node.health.stats()
 
     def traj_count(self):
         with self.traj_lock:
@@ -122,14 +125,15 @@ class Harness:
         def arrived():
             self.publish_state(q)
             time.sleep(0.02)
-            got, age, missing = self.node._state.snapshot(time.monotonic())
+            got, age, missing = self.node.joint_states.snapshot()
             return not missing and np.allclose(got, q) and age < 0.5
         assert wait_for(arrived, 10.0)
 
     def wait_idle(self, q=Q_HOME):
         """Until the last published motion has ended, then hold q on joint_states: the
         next motion starts from q."""
-        assert wait_for(lambda: not self.node._timeline.running(self.node._now()), 20.0)
+        commander = self.node.commander
+        assert wait_for(lambda: not commander.timeline.running(commander.now()), 20.0)
         self.hold_state(q)
 
     def close(self):
@@ -264,7 +268,7 @@ def test_service_solves_from_the_current_state(ik):
     # A partial message, then the rest: the node merges them.
     ik.hold_state(Q_HOME)
     ik.publish_state(Q_HOME[:3] + 0.01, names=robot.joint_names[:3])
-    assert wait_for(lambda: np.allclose(ik.node._state.snapshot(time.monotonic())[0][:3],
+    assert wait_for(lambda: np.allclose(ik.node.joint_states.snapshot()[0][:3],
                                         Q_HOME[:3] + 0.01))
     ik.hold_state(Q_HOME)
     T = goal(robot)
@@ -462,7 +466,7 @@ def test_stale_joint_state(ik):
     ik.hold_state(Q_HOME)
     assert all(r.successful for r in ik.set_params(joint_state_timeout=0.2))
     try:
-        assert wait_for(lambda: ik.node._state.snapshot(time.monotonic())[1] > 0.25, 10.0)
+        assert wait_for(lambda: ik.node.joint_states.snapshot()[1] > 0.25, 10.0)
         res = ik.call(request_for(T))
         assert res.error_code == C.INVALID_ROBOT_STATE and "stale" in res.message
         assert_good_solution(robot, ik.call(request_for(T, seed=Q_HOME)), T)  # seed: fine
@@ -502,13 +506,13 @@ def test_runtime_parameter_changes_are_validated(ik):
     (result,) = ik.set_params(solver__step_rule="sideways")
     assert "step_rule" in result.reason
     # The node still solves with its old settings ...
-    assert ik.node._solver.settings.tolerance == 1e-5
+    assert ik.node.slot.solver.settings.tolerance == 1e-5
     T = goal(ik.robot)
     assert_good_solution(ik.robot, ik.call(request_for(T, seed=Q_HOME)), T)
     # ... and takes a good change.
     (result,) = ik.set_params(solver__timeout=0.01)
     assert result.successful
-    assert ik.node._solver.settings.timeout == 0.01
+    assert ik.node.slot.solver.settings.timeout == 0.01
     ik.set_params(solver__timeout=0.005)
 
 
@@ -600,10 +604,10 @@ def test_a_new_target_mid_motion_blends_without_a_jump(ik):
 def test_a_target_on_another_branch_is_refused_and_counted(ik):
     robot = ik.robot
     ik.wait_idle()
-    stats, before = ik.node.stats(), ik.traj_count()
+    stats, before = ik.stats(), ik.traj_count()
     # the arm turned 1.5 rad about its base: every solution moves some joint > 0.5 rad
     send_target(ik, robot.fk(Q_HOME + np.array([1.5, 0, 0, 0, 0, 0, 0])))
-    assert wait_for(lambda: ik.node.stats()["targets_branch_jump"]
+    assert wait_for(lambda: ik.stats()["targets_branch_jump"]
                     == stats["targets_branch_jump"] + 1)
     assert ik.traj_count() == before
 
@@ -615,11 +619,11 @@ def test_an_unreachable_target_keeps_the_last_goal(ik):
     before = ik.traj_count()
     send_target(ik, reachable)
     assert wait_for(lambda: ik.traj_count() == before + 1)
-    stats = ik.node.stats()
+    stats = ik.stats()
     far = reachable.copy()
     far[:3, 3] += [10.0, 0.0, 0.0]
     send_target(ik, far)
-    assert wait_for(lambda: ik.node.stats()["targets_unreachable"]
+    assert wait_for(lambda: ik.stats()["targets_unreachable"]
                     == stats["targets_unreachable"] + 1)
     assert ik.traj_count() == before + 1
     last = ik.trajectories[-1][1]
@@ -630,16 +634,16 @@ def test_an_unreachable_target_keeps_the_last_goal(ik):
 def test_stale_and_bad_targets_are_dropped_and_counted(ik):
     robot = ik.robot
     ik.hold_state(Q_HOME)
-    stats = ik.node.stats()
+    stats = ik.stats()
     before = ik.traj_count()
     old = pose_msg(goal(robot))
     t = ik.client_node.get_clock().now().nanoseconds - int(10e9)
     old.header.stamp.sec, old.header.stamp.nanosec = t // 10**9, t % 10**9
     ik.target_pub.publish(old)
-    assert wait_for(lambda: ik.node.stats()["targets_stale"] == stats["targets_stale"] + 1)
+    assert wait_for(lambda: ik.stats()["targets_stale"] == stats["targets_stale"] + 1)
     bad = pose_msg(goal(robot), frame="camera_link")
     ik.target_pub.publish(bad)
-    assert wait_for(lambda: ik.node.stats()["targets_failed"] == stats["targets_failed"] + 1)
+    assert wait_for(lambda: ik.stats()["targets_failed"] == stats["targets_failed"] + 1)
     assert_nothing_more_published(ik, before)
 
 
@@ -661,41 +665,41 @@ def _burst(ik):
         T = T0.copy()
         T[:3, 3] += [0.002 * k, 0.001 * k, 0.0]
         targets.append(T)
-    stats = ik.node.stats()
+    stats = ik.stats()
     before = ik.traj_count()
     # Keep the solver busy (as a slow solve would) while the burst arrives: the
     # subscription must keep taking targets meanwhile, without building a backlog.
-    with ik.node._solve_lock:
+    with ik.node.slot.lock:
         # the last target twice: the topic is best effort, and a loaded machine may drop one
         for T in targets + targets[-1:]:
             msg = pose_msg(T)
             msg.header.stamp = ik.client_node.get_clock().now().to_msg()
             ik.target_pub.publish(msg)
             time.sleep(0.001)
-        assert wait_for(lambda: ik.node.stats()["targets_received"]
-                        >= stats["targets_received"] + 10, 15.0), (ik.node.stats(), stats)
+        assert wait_for(lambda: ik.stats()["targets_received"]
+                        >= stats["targets_received"] + 10, 15.0), (ik.stats(), stats)
         # let the whole burst arrive (a loaded machine delivers late) before the solver
         # is freed, so that no target can arrive after the latest was solved
         seen = [-1]
 
         def settled():
-            now = ik.node.stats()["targets_received"]
+            now = ik.stats()["targets_received"]
             quiet, seen[0] = now == seen[0], now
             return quiet
         assert wait_for(settled, 15.0, period=0.3)
-        assert ik.node.stats()["targets_solved"] == stats["targets_solved"]
-    assert wait_for(lambda: ik.node.stats()["targets_solved"] >= stats["targets_solved"] + 1,
-                    15.0), (ik.node.stats(), stats)
+        assert ik.stats()["targets_solved"] == stats["targets_solved"]
+    assert wait_for(lambda: ik.stats()["targets_solved"] >= stats["targets_solved"] + 1,
+                    15.0), (ik.stats(), stats)
 
     def accounted():
         """Every target received was solved or superseded, and each solve published."""
-        now = ik.node.stats()
+        now = ik.stats()
         solved = now["targets_solved"] - stats["targets_solved"]
         return (solved + now["targets_superseded"] - stats["targets_superseded"]
                 == now["targets_received"] - stats["targets_received"]
                 and ik.traj_count() - before == solved)
-    assert wait_for(accounted, 15.0), (ik.node.stats(), stats)
-    after = ik.node.stats()
+    assert wait_for(accounted, 15.0), (ik.stats(), stats)
+    after = ik.stats()
     received = after["targets_received"] - stats["targets_received"]
     solved = after["targets_solved"] - stats["targets_solved"]
     superseded = after["targets_superseded"] - stats["targets_superseded"]
@@ -794,13 +798,14 @@ def test_mock_controller_closes_the_loop(context):
     spinner.start()
     try:
         robot = h.robot
-        assert wait_for(lambda: h.node._state.snapshot(time.monotonic())[2] == [], 10.0)
+        assert wait_for(lambda: h.node.joint_states.snapshot()[2] == [], 10.0)
         targets = [near_home(robot, 0.01 * k) for k in range(1, 11)]
         for T in targets:
             send_target(h, T)
             time.sleep(0.05)
         assert wait_for(lambda: ctl.received >= 3, 10.0)
-        assert wait_for(lambda: not h.node._timeline.running(h.node._now()), 20.0)
+        commander = h.node.commander
+        assert wait_for(lambda: not commander.timeline.running(commander.now()), 20.0)
         time.sleep(0.1)
         history = list(ctl.history)
         A = np.array([x[3] for x in history])
@@ -811,7 +816,7 @@ def test_mock_controller_closes_the_loop(context):
         dp, dr = pose_errors(robot, history[-1][1], targets[-1])
         assert dp < 1e-4 and dr < 1e-4
         # joint_states carry the command: the node's state is where the controller is
-        q, _, _ = h.node._state.snapshot(time.monotonic())
+        q, _, _ = h.node.joint_states.snapshot()
         np.testing.assert_allclose(q, history[-1][1], atol=1e-6)
         assert len(t) > 100
     finally:

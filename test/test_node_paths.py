@@ -66,8 +66,8 @@ def test_failure_until_the_urdf_arrives_on_robot_description(context):
         pub = h.client_node.create_publisher(String, "/urdfbot/robot_description", latched)
         with open(os.path.join(ROOT, "config", "urdf", "ur5.urdf"), encoding="utf-8") as f:
             pub.publish(String(data=f.read()))
-        assert wait_for(lambda: h.node._robot is not None, 30.0), "URDF not taken"
-        assert h.node._robot.joint_names == reference.joint_names
+        assert wait_for(lambda: h.node.robot is not None, 30.0), "URDF not taken"
+        assert h.node.robot.joint_names == reference.joint_names
 
         res = h.call(request_for(T, seed=q + 0.05, publish_trajectory=True))
         assert_good_solution(reference, res, T)
@@ -101,7 +101,7 @@ def test_a_urdf_without_velocity_limits_is_taken_and_warned_in_the_node_log(cont
         monkeypatch.setattr(h.node, "get_logger", lambda: Log())
         with warnings.catch_warnings():
             warnings.simplefilter("error")      # nothing escapes to Python's warnings
-            solver = h.node._build_solver(dict(h.node._values))
+            solver = h.node.slot.build(dict(h.node._values))
         assert any("velocity" in m and "shoulder_pan_joint" in m for m in logged), logged
         assert solver.robot.max_velocity.min() > 0
         monkeypatch.undo()

@@ -22,6 +22,7 @@ import test_node  # noqa: E402  (sets the DDS domain of this session)
 from test_node import (CONFIG, Q_HOME, Harness, assert_good_solution, goal,  # noqa: E402
                        pose_msg, request_for, wait_for)
 from builtin_interfaces.msg import Time  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -31,6 +32,7 @@ from std_msgs.msg import String  # noqa: E402
 sys.path.insert(0, os.path.join(ROOT, "bench"))
 import robustness as rules  # noqa: E402
 import ros2_residual_ik.ros.node as node_module  # noqa: E402
+from ros2_residual_ik.ros import target_frames  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
 from ros2_residual_ik.config import read_parameter_file, robot_from_parameters  # noqa: E402
 from ros2_residual_ik.oracle import pose_matrix  # noqa: E402
@@ -114,15 +116,15 @@ def test_guard_withholds_the_success_a_conversion_bug_would_give(ik, monkeypatch
     robot = ik.robot
     T = goal(robot)
     assert_good_solution(robot, ik.call(request_for(T, seed=Q_HOME)), T)
-    monkeypatch.setattr(node_module, "matrix_from_pose",
-                        turned_rotation(node_module.matrix_from_pose))
-    before, traj = ik.node.stats(), ik.traj_count()
+    monkeypatch.setattr(target_frames, "matrix_from_pose",
+                        turned_rotation(target_frames.matrix_from_pose))
+    before, traj = ik.stats(), ik.traj_count()
     for publish in (False, True):
         res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=publish))
         assert not res.success and res.error_code == C.FAILURE, res.message
         assert "internal error" in res.message and "request's own pose" in res.message
         assert len(res.solution.position) == 0 and len(res.trajectory.points) == 0
-    after = ik.node.stats()
+    after = ik.stats()
     assert after["guard_rejections"] == before["guard_rejections"] + 2
     monkeypatch.undo()
     # nothing was published for them, and the node answers right again
@@ -135,22 +137,22 @@ def test_guard_withholds_the_teleop_trajectory_a_conversion_bug_would_give(ik, m
     robot = ik.robot
     ik.hold_state(Q_HOME)
     assert wait_for(lambda: ik.target_pub.get_subscription_count() > 0)
-    monkeypatch.setattr(node_module, "matrix_from_pose",
-                        turned_rotation(node_module.matrix_from_pose))
-    before, traj = ik.node.stats(), ik.traj_count()
+    monkeypatch.setattr(target_frames, "matrix_from_pose",
+                        turned_rotation(target_frames.matrix_from_pose))
+    before, traj = ik.stats(), ik.traj_count()
     msg = pose_msg(goal(robot))
     msg.header.stamp = ik.client_node.get_clock().now().to_msg()
     ik.target_pub.publish(msg)
-    assert wait_for(lambda: ik.node.stats()["guard_rejections"]
+    assert wait_for(lambda: ik.stats()["guard_rejections"]
                     == before["guard_rejections"] + 1)
-    assert wait_for(lambda: ik.node.stats()["targets_failed"] == before["targets_failed"] + 1)
+    assert wait_for(lambda: ik.stats()["targets_failed"] == before["targets_failed"] + 1)
     monkeypatch.undo()
     # the next target is followed: exactly one new trajectory, none for the caught one
     msg.header.stamp = ik.client_node.get_clock().now().to_msg()
     ik.target_pub.publish(msg)
-    assert wait_for(lambda: ik.node.stats()["targets_solved"] == before["targets_solved"] + 1)
+    assert wait_for(lambda: ik.stats()["targets_solved"] == before["targets_solved"] + 1)
     assert wait_for(lambda: ik.traj_count() == traj + 1)
-    assert ik.node.stats()["trajectories_published"] == before["trajectories_published"] + 1
+    assert ik.stats()["trajectories_published"] == before["trajectories_published"] + 1
 
 
 def test_guard_checks_the_frame_with_its_own_table(ik, monkeypatch):
@@ -159,9 +161,9 @@ def test_guard_checks_the_frame_with_its_own_table(ik, monkeypatch):
     T_table = T.copy()
     T_table[0, 3] -= 0.5
     assert_good_solution(robot, ik.call(request_for(T_table, frame="table", seed=Q_HOME)), T)
-    wrong = ik.node._fixed_frames["table"].copy()
+    wrong = ik.node.frames.fixed["table"].copy()
     wrong[1, 3] += 0.01                               # a frame-table bug: 1 cm off
-    monkeypatch.setitem(ik.node._fixed_frames, "table", wrong)
+    monkeypatch.setitem(ik.node.frames.fixed, "table", wrong)
     res = ik.call(request_for(T_table, frame="table", seed=Q_HOME))
     assert res.error_code == C.FAILURE and "internal error" in res.message
 
@@ -221,13 +223,13 @@ def test_input_bounds_give_their_codes_and_short_messages(ik):
 
 def test_an_oversized_joint_states_message_is_refused(ik):
     ik.hold_state(Q_HOME)
-    before = ik.node.stats()["joint_states_refused"]
+    before = ik.stats()["joint_states_refused"]
     msg = JointState()
     msg.name = ik.robot.joint_names + [f"extra{k}" for k in range(300)]
     msg.position = [9.0] * len(msg.name)
     ik.js_pub.publish(msg)
-    assert wait_for(lambda: ik.node.stats()["joint_states_refused"] >= before + 1)
-    q, _, _ = ik.node._state.snapshot(time.monotonic())
+    assert wait_for(lambda: ik.stats()["joint_states_refused"] >= before + 1)
+    q, _, _ = ik.node.joint_states.snapshot()
     assert np.allclose(q, Q_HOME)
 
 
@@ -242,7 +244,7 @@ def test_beyond_capacity_requests_are_answered_busy_not_dropped(context):
         calls = Calls(h)
         calls.send("long", request_for(unreachable(robot), seed=Q_HOME, timeout=4.0))
         # the worker is solving it (it runs for the whole 4 s: the target is unreachable)
-        assert wait_for(lambda: h.node._service_queue.pending() == (0, 1))
+        assert wait_for(lambda: h.node.service.queue.pending() == (0, 1))
         for k in range(6):
             calls.send(k, request_for(goal(robot), seed=Q_HOME))
         assert calls.wait()
@@ -254,7 +256,7 @@ def test_beyond_capacity_requests_are_answered_busy_not_dropped(context):
         # every busy answer came before the long solve's own answer
         assert calls.order[-1] == "long"
         assert calls.result("long").error_code == C.NO_IK_SOLUTION
-        stats = h.node.stats()
+        stats = h.stats()
         assert stats["service_busy"] == 6
         assert stats["service_calls"] == stats["service_answered"] == 7
         assert_good_solution(robot, h.call(request_for(goal(robot), seed=Q_HOME)), goal(robot))
@@ -268,7 +270,7 @@ def test_two_workers_answer_a_short_request_during_a_long_one(context):
         robot = h.robot
         calls = Calls(h)
         calls.send("long", request_for(unreachable(robot), seed=Q_HOME, timeout=2.0))
-        assert wait_for(lambda: h.node._service_queue.pending() == (0, 1))
+        assert wait_for(lambda: h.node.service.queue.pending() == (0, 1))
         calls.send("short", request_for(goal(robot), seed=Q_HOME))
         assert calls.wait()
         assert calls.order == ["short", "long"]
@@ -298,11 +300,11 @@ def test_deactivating_a_managed_node_answers_what_it_took(context):
         node.trigger_activate()
         cli = client.create_client(SolveIK, "solve_ik")
         assert cli.wait_for_service(timeout_sec=10.0)
-        robot = node._robot
+        robot = node.robot
         long_call = cli.call_async(request_for(unreachable(robot), seed=Q_HOME, timeout=3.0))
-        assert wait_for(lambda: node._service_queue.pending() == (0, 1))
+        assert wait_for(lambda: node.service.queue.pending() == (0, 1))
         queued = cli.call_async(request_for(goal(robot), seed=Q_HOME))
-        assert wait_for(lambda: node._service_queue.pending() == (1, 1))
+        assert wait_for(lambda: node.service.queue.pending() == (1, 1))
         deactivating = threading.Thread(target=node.trigger_deactivate, daemon=True)
         deactivating.start()
         assert wait_for(lambda: queued.done())
@@ -313,7 +315,7 @@ def test_deactivating_a_managed_node_answers_what_it_took(context):
         assert long_call.result().error_code == C.NO_IK_SOLUTION
         deactivating.join(10.0)
         assert not deactivating.is_alive()
-        stats = node.stats()
+        stats = node.health.stats()
         assert stats["service_calls"] == stats["service_answered"] == 2
     finally:
         for e in (executor, client_executor):
@@ -371,23 +373,23 @@ def test_teleop_stops_at_the_stale_timeout_and_resumes(ik, capfd):
             msg = pose_msg(T)
             msg.header.stamp = ik.client_node.get_clock().now().to_msg()
             ik.target_pub.publish(msg)
-        stats = ik.node.stats()
+        stats = ik.stats()
         send(targets[0])
-        assert wait_for(lambda: ik.node.stats()["targets_solved"] == stats["targets_solved"] + 1)
+        assert wait_for(lambda: ik.stats()["targets_solved"] == stats["targets_solved"] + 1)
         # the joint_states publisher dies; the motion just published is still running,
         # but teleop must not go on from its end without fresh states
         states.run.clear()
         assert wait_for(lambda: "joint_states stale" in read_log(capfd, log), 10.0)
         log.clear()      # an earlier "back" (states from a previous test) must not count
-        published = ik.node.stats()["trajectories_published"]
+        published = ik.stats()["trajectories_published"]
         send(targets[1])
-        assert wait_for(lambda: ik.node.stats()["targets_failed"] == stats["targets_failed"] + 1)
-        assert ik.node.stats()["trajectories_published"] == published
+        assert wait_for(lambda: ik.stats()["targets_failed"] == stats["targets_failed"] + 1)
+        assert ik.stats()["trajectories_published"] == published
         # states return: the warning clears and teleop follows again
         states.run.set()
         assert wait_for(lambda: "joint_states are back" in read_log(capfd, log), 10.0)
         send(targets[2])
-        assert wait_for(lambda: ik.node.stats()["targets_solved"] == stats["targets_solved"] + 2)
+        assert wait_for(lambda: ik.stats()["targets_solved"] == stats["targets_solved"] + 2)
         last = ik.trajectories[-1][1]
         dp, dr = test_node.pose_errors(robot, np.array(last.points[-1].positions), targets[2])
         assert dp < 1e-4 and dr < 1e-4
@@ -432,8 +434,8 @@ def test_robot_description_republished_while_requests_are_in_flight(context):
     try:
         assert cli.wait_for_service(timeout_sec=10.0)
         description.publish(String(data=renamed_urdf("", "0.39225")))
-        assert wait_for(lambda: node._robot is not None
-                        and node._robot.joint_names == robots[""].joint_names, 60.0)
+        assert wait_for(lambda: node.robot is not None
+                        and node.robot.joint_names == robots[""].joint_names, 60.0)
         a = robots[""]
         rng = np.random.default_rng(5)
         answers, stop = [], threading.Event()
@@ -454,7 +456,7 @@ def test_robot_description_republished_while_requests_are_in_flight(context):
         assert wait_for(lambda: len(answers) >= 20, 30.0)
         n_before = len(answers)
         description.publish(String(data=renamed_urdf("b_", "0.45")))
-        assert wait_for(lambda: node._robot.joint_names == robots["b_"].joint_names, 60.0)
+        assert wait_for(lambda: node.robot.joint_names == robots["b_"].joint_names, 60.0)
         assert wait_for(lambda: len(answers) >= n_before + 20, 30.0)
         stop.set()
         streamer.join(30.0)
@@ -467,7 +469,7 @@ def test_robot_description_republished_while_requests_are_in_flight(context):
                 assert not rules.answer_problems(ctx, req, res)[0]
         # after the swap, requests for the old robot are refused by their seed names
         assert answers[-1][1].error_code == C.INVALID_ROBOT_STATE
-        stats = node.stats()
+        stats = node.health.stats()
         assert stats["service_calls"] == stats["service_answered"]
         b = robots["b_"]
         q = b.random_q(rng)
@@ -500,7 +502,7 @@ def test_parameter_updates_racing_solves(ik):
                                     solver__mode="distance" if k % 2 else "speed")
             assert all(r.successful for r in results)
             changes[0] = k
-    before = ik.node.stats()
+    before = ik.stats()
     traj_before = ik.traj_count()
     churner = threading.Thread(target=churn, daemon=True)
     churner.start()
@@ -520,7 +522,7 @@ def test_parameter_updates_racing_solves(ik):
         churner.join(10.0)
         ik.set_params(solver__tolerance=1e-5, trajectory__velocity_scaling=1.0,
                       solver__mode="speed")
-    after = ik.node.stats()
+    after = ik.stats()
     assert after["guard_rejections"] == before["guard_rejections"]
     assert after["service_calls"] - before["service_calls"] == answered
     assert after["service_answered"] - before["service_answered"] == answered
@@ -553,7 +555,7 @@ def test_simulated_time_drives_stamps_staleness_and_target_age(context):
         def state_arrived():
             h.publish_state(Q_HOME)
             time.sleep(0.02)
-            q, age, missing = h.node._state.snapshot(h.node._now_seconds())
+            q, age, missing = h.node.joint_states.snapshot()
             return not missing and np.allclose(q, Q_HOME)
         assert wait_for(state_arrived)
         res = h.call(request_for(T))
@@ -568,15 +570,65 @@ def test_simulated_time_drives_stamps_staleness_and_target_age(context):
         assert_good_solution(robot, h.call(request_for(T)), T)
         # target age by sim time: 0.1 s old is followed, 2 s old is dropped as stale
         assert wait_for(lambda: h.target_pub.get_subscription_count() > 0)
-        stats = h.node.stats()
+        stats = h.stats()
         old = pose_msg(T)
         old.header.stamp = stamp(100.0)
         h.target_pub.publish(old)
-        assert wait_for(lambda: h.node.stats()["targets_stale"] == stats["targets_stale"] + 1)
+        assert wait_for(lambda: h.stats()["targets_stale"] == stats["targets_stale"] + 1)
         fresh = pose_msg(T)
         fresh.header.stamp = stamp(101.9)
         h.target_pub.publish(fresh)
-        assert wait_for(lambda: h.node.stats()["targets_solved"] == stats["targets_solved"] + 1)
+        assert wait_for(lambda: h.stats()["targets_solved"] == stats["targets_solved"] + 1)
+    finally:
+        h.close()
+
+
+def test_diagnostics_age_the_joint_state_on_the_simulated_clock(context):
+    """Under use_sim_time the joint states are stamped in simulated time, so their age on
+    /diagnostics must be read in it too (it was read against the monotonic clock, far
+    from a simulation's /clock)."""
+    h = Harness(context, namespace="/simdiag", parameter_overrides=overrides(
+        use_sim_time=True, joint_state_timeout=1.0))
+    clock_pub = h.client_node.create_publisher(Clock, "/clock", 10)
+    reports = []
+    h.client_node.create_subscription(DiagnosticArray, "/diagnostics",
+                                      lambda m: reports.append(m), 50)
+    name = "simdiag/residual_ik: joint states"
+    start = time.monotonic() + 1e5          # a simulation clock far from monotonic time
+
+    def joint_state_status(after):
+        for msg in reversed(reports[after:]):
+            for status in msg.status:
+                if status.name == name:
+                    return status, {kv.key: kv.value for kv in status.values}
+        return None
+
+    def run_sim(seconds, with_state):
+        """Let ``seconds`` of simulated time pass in real time, in 20 ms ticks."""
+        t0 = sim[0]
+        while sim[0] < t0 + seconds:
+            sim[0] += 0.02
+            clock_pub.publish(Clock(clock=stamp(sim[0])))
+            if with_state:
+                h.publish_state(Q_HOME)
+            time.sleep(0.02)
+    sim = [start]
+    try:
+        clock_pub.publish(Clock(clock=stamp(start)))
+        assert wait_for(lambda: abs(h.node.get_clock().now().nanoseconds * 1e-9 - start)
+                        < 1.0, 10.0)
+        seen = len(reports)
+        run_sim(2.5, with_state=True)       # the diagnostics timer runs on sim time too
+        got = joint_state_status(seen)
+        assert got is not None, "no joint-state status on /diagnostics"
+        status, kv = got
+        assert 0.0 <= float(kv["age [s]"]) < 0.5, kv
+        assert status.level == DiagnosticStatus.OK, (status.level, status.message)
+        seen = len(reports)
+        run_sim(3.0, with_state=False)      # 3 s of sim time without joint_states
+        status, kv = joint_state_status(seen)
+        assert 1.5 < float(kv["age [s]"]) < 4.0, kv
+        assert status.level != DiagnosticStatus.OK, (status.level, status.message)
     finally:
         h.close()
 

@@ -121,7 +121,7 @@ def ik(context, tf):
     h = Harness(context, cli_args=["--ros-args", "--params-file", CONFIG],
                 parameter_overrides=[Parameter("tf.transform_tolerance", value=0.0)])
     assert wait_for(lambda: {"world", "tool", "base_link"} <= set(
-        h.node._transforms.frames()), 10.0), h.node._transforms.frames()
+        h.node.frames.transforms.frames()), 10.0), h.node.frames.transforms.frames()
 
     # the moving frame has been heard for a while
     assert wait_for(lambda: has_tool_data(
@@ -161,7 +161,7 @@ def test_target_in_world_through_the_static_transform(ik):
 
 def has_tool_data(ik, t):
     try:
-        ik.node._transforms.lookup("world", "tool", t, 0.0)
+        ik.node.frames.transforms.lookup("world", "tool", t, 0.0)
     except Exception:
         return False
     return True
@@ -200,8 +200,8 @@ def test_stamp_zero_uses_the_latest_transform(ik, tf):
         try:
             # between the two samples (at a sample's own stamp, the float round trip
             # through sec/nanosec can land one ulp outside, and tolerance 0 refuses it)
-            ik.node._transforms.lookup("world", "probe", now - 0.15, 0.0)
-            return np.allclose(ik.node._transforms.lookup("world", "probe", None, 0.0),
+            ik.node.frames.transforms.lookup("world", "probe", now - 0.15, 0.0)
+            return np.allclose(ik.node.frames.transforms.lookup("world", "probe", None, 0.0),
                                new_pose)
         except Exception:
             return False
@@ -238,7 +238,7 @@ def test_frame_failures_name_the_frames_and_the_reason(ik, tf):
     # a second tree: map -> odom, not connected to world
     tf.static_pub.publish(TFMessage(transforms=[
         transform_msg("map", "odom", np.eye(4), tf.node.get_clock().now().to_msg())]))
-    assert wait_for(lambda: "odom" in ik.node._transforms.frames())
+    assert wait_for(lambda: "odom" in ik.node.frames.transforms.frames())
     res = ik.call(request_for(T, frame="odom", seed=Q_HOME))
     assert res.error_code == C.FRAME_TRANSFORM_FAILURE
     assert "not connected" in res.message and "'map'" in res.message
@@ -401,7 +401,7 @@ def test_shipped_parameter_files_match_the_node_in_any_namespace(context):
         node = ResidualIKNode(context=context, namespace=ns,
                               cli_args=["--ros-args", "--params-file", PANDA])
         try:
-            assert node._robot is not None and node._robot.name == "panda"
+            assert node.robot is not None and node.robot.name == "panda"
         finally:
             node.destroy_node()
 
@@ -428,7 +428,7 @@ def test_two_robots_in_two_namespaces_side_by_side(context, tmp_path):
         # joint states reach only their own node
         left.hold_state(Q_HOME)
         time.sleep(0.2)
-        assert right.node._state.snapshot(time.monotonic())[2] == right.robot.joint_names
+        assert right.node.joint_states.snapshot()[2] == right.robot.joint_names
         q_right = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
         right.hold_state(q_right)
         # a teleop target on /left moves only /left
@@ -512,19 +512,19 @@ def test_managed_node_transitions_by_lifecycle_services(context):
 
     try:
         assert state() == State.PRIMARY_STATE_UNCONFIGURED
-        assert node._robot is None and not service_up()
+        assert node.robot is None and not service_up()
         assert transition(Transition.TRANSITION_CONFIGURE)
         assert state() == State.PRIMARY_STATE_INACTIVE
-        assert node._robot is not None and node._robot.name == "seed_7dof"
+        assert node.robot is not None and node.robot.name == "seed_7dof"
         assert not service_up()                     # inactive: no service yet
         # inactive, the joint state is taken in already
         assert wait_for(lambda: (publish_state(Q_HOME), time.sleep(0.02),
-                                 not node._state.snapshot(time.monotonic())[2])[-1], 10.0)
+                                 not node.joint_states.snapshot()[2])[-1], 10.0)
         assert transition(Transition.TRANSITION_ACTIVATE)
         assert state() == State.PRIMARY_STATE_ACTIVE
-        T = goal(node._robot)
+        T = goal(node.robot)
         res = call(solve, request_for(T))           # seeded from the joint state
-        assert_good_solution(node._robot, res, T)
+        assert_good_solution(node.robot, res, T)
         target_pub.publish(pose_stamped_from_matrix(T, "base_link"))
         publish_state(Q_HOME)
         assert wait_for(lambda: len(trajectories) >= 1, 10.0)
@@ -537,12 +537,12 @@ def test_managed_node_transitions_by_lifecycle_services(context):
             time.sleep(0.05)
         time.sleep(0.3)
         assert len(trajectories) == n
-        assert node._robot is not None              # state kept
+        assert node.robot is not None              # state kept
         assert transition(Transition.TRANSITION_ACTIVATE)
         assert call(solve, request_for(T, seed=Q_HOME)).success
         assert transition(Transition.TRANSITION_DEACTIVATE)
         assert transition(Transition.TRANSITION_CLEANUP)
-        assert state() == State.PRIMARY_STATE_UNCONFIGURED and node._robot is None
+        assert state() == State.PRIMARY_STATE_UNCONFIGURED and node.robot is None
     finally:
         for e in (executor, client_executor):
             e.shutdown()

@@ -2,34 +2,16 @@
 client, the markers, the benches and the tests take them from.
 
 The values are moveit_msgs/MoveItErrorCodes', declared once, in ``SolveIK.srv``. Importing
-this module without a built ``ros2_residual_ik_interfaces`` raises ``InterfacesMissing``,
-which says how to build it.
+this module without a built ``ros2_residual_ik_interfaces`` raises
+``interfaces.InterfacesMissing``, which says how to build it.
 """
 from __future__ import annotations
 
 from ..errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTargetError
 from ..planning import PlanningError
+from .interfaces import solve_ik_type
 
-INTERFACE_PACKAGE = "ros2_residual_ik_interfaces"
-
-
-class InterfacesMissing(ModuleNotFoundError):
-    """The interface package (SolveIK.srv) is not built or not sourced."""
-
-
-try:
-    from ros2_residual_ik_interfaces.srv import SolveIK
-except ModuleNotFoundError as exc:
-    if exc.name is None or not exc.name.startswith(INTERFACE_PACKAGE):
-        raise
-    raise InterfacesMissing(
-        f"the interface package {INTERFACE_PACKAGE} (SolveIK.srv) is not installed. In a "
-        f"colcon workspace, build it beside this package and source the result:\n"
-        f"  colcon build --packages-select {INTERFACE_PACKAGE} ros2_residual_ik && "
-        f"source install/setup.bash\n"
-        f"From this repository, `make setup` builds it into .venv.",
-        name=INTERFACE_PACKAGE) from None
-
+SolveIK = solve_ik_type()
 Codes = SolveIK.Response
 
 # name -> value and value -> name of every constant SolveIK.srv declares.

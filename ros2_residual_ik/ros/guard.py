@@ -21,6 +21,8 @@ from ..errors import IKError
 from ..oracle import limit_excess, pose_matrix_fast, rotation_angle
 from ..robot import Robot
 from ..solver import Settings
+from .codes import FAILURE, INVALID_ROBOT_STATE, RequestError
+from .conversions import shorten
 
 # Rounding allowance on top of the tolerance: the guard's pose (scipy) and the solver's
 # (transforms) differ by a few ulps, which must not turn an answer at the edge of the
@@ -153,3 +155,59 @@ def check_answer(robot: Robot, settings: Settings, pose, frame_pose: np.ndarray,
         if ratio > 1.0 + RATE_SLACK:
             raise AnswerRejected(f"a trajectory point's {name} is {ratio:.9g} times the "
                                  "limit")
+
+
+class AnswerGuard:
+    """The last check before every SUCCESS, answered or published: the robot model is
+    still the one solved for, and ``check_answer`` holds for the request's own
+    PoseStamped. A miss is counted, logged and raised as RequestError FAILURE."""
+
+    def __init__(self, settings, slot, frames, counters, logger):
+        self._settings = settings
+        self._slot = slot
+        self._frames = frames           # TargetFrames: which frames are fixed
+        self._counters = counters
+        self._logger = logger
+        self.frames: dict = {}          # the guard's own table, built by the oracle
+
+    def configure(self) -> None:
+        s = self._settings()
+        self.frames = guard_frames(s.fixed_frame_names, s.fixed_frame_poses)
+
+    def cleanup(self) -> None:
+        self.frames = {}
+
+    def frame_pose(self, robot: Robot, msg, looked_up: Optional[np.ndarray]) -> np.ndarray:
+        """The pose in the base frame of the request's frame: the guard's own table for
+        the base and the fixed frames; for a tf frame, the transform the request was
+        solved with (tf is the source for those)."""
+        frame = msg.header.frame_id.lstrip("/")
+        if frame in ("", robot.base_frame):
+            return np.eye(4)
+        if frame in self.frames:
+            return self.frames[frame]
+        if looked_up is not None and frame not in self._frames.fixed:
+            return looked_up
+        raise AnswerRejected(f"frame {shorten(frame)} is unknown to the guard")
+
+    def verify(self, settings: Settings, robot: Robot, msg, goal,
+               frame_pose: Optional[np.ndarray], trajectory=None,
+               bound: Optional[float] = None) -> None:
+        """Raise RequestError unless the answer ``goal`` (and ``trajectory``) to the
+        PoseStamped ``msg`` passes; ``bound`` replaces the solver's tolerance for an
+        approximate teleop goal."""
+        if self._slot.robot is not robot:
+            raise RequestError(INVALID_ROBOT_STATE,
+                               "the robot model was replaced while this request was being "
+                               "solved (robot_description re-published); nothing was "
+                               "published; send the request again")
+        try:
+            check_answer(robot, settings, msg.pose, self.frame_pose(robot, msg, frame_pose),
+                         goal, None if trajectory is None else trajectory.positions, bound,
+                         None if trajectory is None else trajectory.velocities,
+                         None if trajectory is None else trajectory.accelerations)
+        except AnswerRejected as exc:
+            self._counters.count("guard_rejections")
+            self._logger.error(f"internal error caught by the last guard, answer "
+                               f"withheld: {exc}")
+            raise RequestError(FAILURE, f"internal error: {exc}") from None

@@ -1,0 +1,152 @@
+"""The node's health: counters, ~/stats (JSON once a second), /diagnostics (as
+diagnostic_updater publishes it) and RViz markers of the latest answer on ~/markers."""
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from ..errors import IKError
+from ..oracle import pose_errors
+from . import diagnostics
+from .codes import CODE_NAMES, RequestError
+from .component import Component
+from .markers import answer_markers
+
+COUNTERS = ("service_calls", "service_answered", "service_succeeded", "service_busy",
+            "service_late", "service_in_node_max_ms", "guard_rejections",
+            "targets_received", "targets_solved", "targets_superseded", "targets_stale",
+            "targets_failed", "targets_unreachable", "targets_branch_jump",
+            "targets_approximate", "trajectories_published", "joint_states_refused")
+
+
+class Counters:
+    """The node's event counters (thread-safe), published on ~/stats."""
+
+    def __init__(self):
+        self._values = dict.fromkeys(COUNTERS, 0)
+        self._lock = threading.Lock()
+
+    def count(self, key: str, k: int = 1) -> None:
+        with self._lock:
+            self._values[key] += k
+
+    def maximum(self, key: str, value: float) -> None:
+        with self._lock:
+            self._values[key] = max(self._values[key], value)
+
+    def snapshot(self) -> dict:
+        with self._lock:
+            return dict(self._values)
+
+
+class Health(Component):
+    """Publishes ~/stats, /diagnostics and ~/markers (publishers from configure, timers
+    from activate) from the counters and the other components' state."""
+
+    def __init__(self, node, clock, settings, counters: Counters, slot, joint_states,
+                 frames, callback_group=None):
+        super().__init__(node)
+        self._clock = clock
+        self._settings = settings
+        self.counters = counters
+        self._slot = slot
+        self._joint_states = joint_states
+        self._frames = frames
+        self._group = callback_group
+        self._answers = deque(maxlen=100_000)   # (error code, solve time) of a period
+        self._answers_lock = threading.Lock()
+        self._reporter = diagnostics.Reporter(node.get_fully_qualified_name())
+        self._window_start = time.monotonic()
+        self._outcome = None        # (target PoseStamped, q or None, code), not drawn yet
+        self.last_target_lag = None     # receive -> publish of the last teleop target [s]
+
+    def configure(self) -> None:
+        node = self._node
+        self._stats_pub = self._keep(node.create_publisher(String, "~/stats", 10))
+        self._diagnostics_pub = self._keep(
+            node.create_publisher(DiagnosticArray, "/diagnostics", 10))
+        self._markers_pub = self._keep(node.create_publisher(MarkerArray, "~/markers", 10))
+
+    def activate(self) -> None:
+        node, group = self._node, self._group
+        self._keep(node.create_timer(1.0, self.publish_stats, callback_group=group), True)
+        self._keep(node.create_timer(self._settings().diagnostics.period,
+                                     self.publish_diagnostics, callback_group=group), True)
+        # markers of the latest answer, drawn at most 20 times a second
+        self._keep(node.create_timer(0.05, self.publish_markers, callback_group=group), True)
+
+    # -- what the other components report --------------------------------------------------
+    def answered(self, target, response) -> None:
+        """A solve_ik answer was sent."""
+        with self._answers_lock:
+            self._answers.append((int(response.error_code), float(response.solve_time)))
+        q = list(response.solution.position) or None
+        self._outcome = (target, q, int(response.error_code))
+
+    def followed(self, target, q, code: int) -> None:
+        """A teleop target was followed (or not, with ``code``)."""
+        self._outcome = (target, q, code)
+
+    def stats(self) -> dict:
+        data = self.counters.snapshot()
+        if self.last_target_lag is not None:
+            data["last_target_lag"] = self.last_target_lag
+        return data
+
+    # -- the periodic outputs ---------------------------------------------------------------
+    def publish_stats(self) -> None:
+        self._joint_states.watch()
+        self._stats_pub.publish(String(data=json.dumps(self.stats())))
+
+    def diagnostics_message(self) -> DiagnosticArray:
+        """This period's statuses; the joint-state age is read on the node's clock, as
+        the joint states were stamped."""
+        now = time.monotonic()
+        with self._answers_lock:
+            answers = list(self._answers)
+            self._answers.clear()
+        window = diagnostics.Window(now - self._window_start, answers)
+        self._window_start = now
+        robot = self._slot.robot
+        _, age, missing = self._joint_states.snapshot()
+        s = self._settings()
+        thresholds = diagnostics.Thresholds(
+            failure_ratio_warn=s.diagnostics.failure_ratio_warn,
+            teleop_lag_warn=s.diagnostics.teleop_lag_warn,
+            teleop_lag_error=s.diagnostics.teleop_lag_error,
+            joint_state_timeout=s.joint_state_timeout)
+        return self._reporter.report(
+            stamp=self._clock.stamp(),
+            hardware_id=s.diagnostics.hardware_id or (robot.name if robot else ""),
+            robot=robot, window=window, stats=self.stats(), joint_state=(age, missing),
+            lag=self.last_target_lag, thresholds=thresholds, frames=self._frames.describe())
+
+    def publish_diagnostics(self) -> None:
+        self._diagnostics_pub.publish(self.diagnostics_message())
+
+    def publish_markers(self) -> None:
+        outcome, self._outcome = self._outcome, None
+        robot = self._slot.robot
+        s = self._settings().markers
+        if outcome is None or robot is None or not s.enabled:
+            return
+        target_msg, q, code = outcome
+        try:
+            target, _, _ = self._frames.target_in_base(robot, target_msg)
+        except (RequestError, IKError):
+            target = None
+        reached = robot.fk(np.asarray(q, dtype=float)) \
+            if q is not None and len(q) == robot.n else None
+        label = CODE_NAMES.get(code, str(code))
+        if target is not None and reached is not None:
+            dp, dr = pose_errors(target, reached)
+            label += f": {dp:.2g} m, {dr:.2g} rad"
+        self._markers_pub.publish(answer_markers(
+            robot.base_frame, self._clock.stamp(), code, label, target, reached, s.scale))
