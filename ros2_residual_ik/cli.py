@@ -1,5 +1,16 @@
-"""``residual-ik``: offline IK (no ROS needed), the paper's example, and a
-client for the running node (``call``, ``send-target``)."""
+"""residual-ik: the command line of ros2_residual_ik, one program with one parser.
+
+Its commands, offline (no ROS needed):
+  solve          solve one IK problem
+  paper-example  reproduce the paper's Section V example
+With a running residual_ik node (ros/client.py; rclpy is imported only when one runs):
+  call           call the node's solve_ik service once and print the answer
+  send-target    publish PoseStamped teleop targets once or as a stream
+  teleop-circle  stream targets along a circle around the tip, report the tracking
+
+Exit codes: 0 success; 1 no solution; 2 bad input; 3 ROS packages missing; 4 service or
+joint_states not available; 5 no response in time; 130 interrupted.
+"""
 import argparse
 import json
 import os
@@ -12,13 +23,10 @@ from .config import find_robot_config, load_robot
 from .errors import IKError
 from .parsing import parse_numbers, parse_pose
 from .ros import client
+from .ros.client import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NO_SOLUTION, EXIT_OK,
+                         ClientError)
 from .solver import MODES, Solver
 from .transforms import pose_to_matrix
-
-EXIT_OK = 0
-EXIT_NO_SOLUTION = 1
-EXIT_BAD_INPUT = 2
-
 
 def _options(pairs):
     out = {}
@@ -103,8 +111,89 @@ def cmd_paper_example(args):
     return EXIT_OK if res.success else EXIT_NO_SOLUTION
 
 
+def _add_target_args(p):
+    p.add_argument("--target", metavar='"x y z qx qy qz qw"',
+                   help="target pose: position and quaternion (ROS order x y z w)")
+    p.add_argument("--frame", default=None,
+                   help="frame of the target: the base frame, a fixed frame or any tf "
+                        "frame (default base_link)")
+    p.add_argument("--position-only", action="store_true",
+                   help="ignore the orientation (then --target may be just \"x y z\")")
+
+
+def _add_ros_commands(sub):
+    p = sub.add_parser(
+        "call", help="call the node's solve_ik service once and print the answer",
+        description="Call the residual_ik node's SolveIK service (like `ros2 service call`).")
+    _add_target_args(p)
+    p.add_argument("--seed", metavar='"q1 ... qn"',
+                   help="initial joint positions (default: the node's current state)")
+    p.add_argument("--joint-names", nargs="+", metavar="NAME",
+                   help="names of the --seed positions (default: the robot's order)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="solver time budget in seconds (default 0 = the node's default)")
+    p.add_argument("--mode", choices=MODES, default=None,
+                   help="objective for the redundancy (default: the node's)")
+    p.add_argument("--no-publish", action="store_true",
+                   help="do not ask the node to publish the trajectory")
+    p.add_argument("--service", default=client.DEFAULT_SERVICE,
+                   help=f"service name (default {client.DEFAULT_SERVICE})")
+    p.add_argument("--wait", type=float, default=5.0, metavar="S",
+                   help="seconds to wait for the service to appear (default 5)")
+    p.add_argument("--response-timeout", type=float, default=30.0, metavar="S",
+                   help="seconds to wait for the answer, on top of --timeout (default 30)")
+    p.add_argument("--echo-trajectory", metavar="TOPIC", default=None,
+                   help="also listen on TOPIC (e.g. /joint_trajectory) and print the "
+                        "trajectory the node publishes")
+    p.add_argument("--json", action="store_true", help="print the response as JSON")
+    p.add_argument("--points", type=int, default=12, metavar="N",
+                   help="trajectory points to print at most (default 12)")
+    p.add_argument("--paper-example", action="store_true",
+                   help="use the paper's example: target FK(theta(1)) of seed_7dof, "
+                        "seed theta(0)")
+    p.add_argument("--config", default=None, metavar="YAML",
+                   help="robot parameter file for --paper-example "
+                        f"(default {client.DEFAULT_CONFIG})")
+    p.set_defaults(func=client.run_call)
+
+    p = sub.add_parser(
+        "send-target", help="publish PoseStamped teleop targets once or as a stream",
+        description="Publish geometry_msgs/PoseStamped targets for the node.")
+    _add_target_args(p)
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="messages per second; alone: stream until Ctrl-C")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="with --rate: stream for S seconds")
+    p.add_argument("--count", type=int, default=None, metavar="N",
+                   help="publish N messages (at --rate, default 10 Hz)")
+    p.add_argument("--topic", default=client.DEFAULT_TOPIC,
+                   help=f"topic (default {client.DEFAULT_TOPIC})")
+    p.add_argument("--wait", type=float, default=2.0, metavar="S",
+                   help="seconds to wait for a subscriber before publishing (default 2)")
+    p.set_defaults(func=client.run_send_target)
+
+    p = sub.add_parser(
+        "teleop-circle", help="stream target_pose along a circle around the current tip "
+                              "and report how closely joint_states follow",
+        description="Teleop as a test: a circle in the base frame's x-y plane, starting at "
+                    "the tip's current pose (from joint_states), streamed at --rate.")
+    p.add_argument("--config", default=None, metavar="YAML",
+                   help=f"the robot file of the node (default {client.DEFAULT_CONFIG})")
+    p.add_argument("--radius", type=float, default=0.05, help="[m] (default 0.05)")
+    p.add_argument("--turn-hz", type=float, default=0.25,
+                   help="turns per second (default 0.25: 8 cm/s at 5 cm)")
+    p.add_argument("--rate", type=float, default=50.0, help="targets per second")
+    p.add_argument("--duration", type=float, default=5.0, metavar="S")
+    p.add_argument("--topic", default=client.DEFAULT_TOPIC)
+    p.add_argument("--wait", type=float, default=10.0, metavar="S",
+                   help="seconds to wait for joint_states (default 10)")
+    p.set_defaults(func=client.run_teleop_circle)
+
+
 def build_parser():
-    parser = argparse.ArgumentParser(prog="residual-ik", description=__doc__)
+    doc = __doc__.split("\n\n")
+    parser = argparse.ArgumentParser(prog="residual-ik", description=doc[0],
+                                     epilog=doc[-1].strip())
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -128,19 +217,37 @@ def build_parser():
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_paper_example)
 
-    client.add_client_commands(sub)
+    _add_ros_commands(sub)
     return parser
 
 
+def _error(command, exc):
+    """The one line on stderr of a user error."""
+    text = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+    print(f"residual-ik {command}: error: {text}", file=sys.stderr)
+
+
 def main(argv=None):
+    """Run one command; user errors are one line on stderr and an exit code, never a
+    traceback (argparse's own errors exit 2 with its usage line)."""
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (IKError, client.ClientError, ValueError) as exc:
-        print(f"residual-ik {args.command}: error: {exc}", file=sys.stderr)
+    except ClientError as exc:
+        _error(args.command, exc)
+        return exc.code
+    except (IKError, ValueError) as exc:   # bad text, robot file, solver option
+        _error(args.command, exc)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        return 130
+        print(f"residual-ik {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:   # e.g. `residual-ik call ... | head`: stop quietly
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except OSError:
+            pass
+        return EXIT_OK
 
 
 if __name__ == "__main__":

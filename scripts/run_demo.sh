@@ -76,9 +76,8 @@ CTRL_PID=$!
 
 say "sending the paper's example target (same as: residual-ik call --paper-example)…"
 say "(the first solve after a fresh install compiles numba kernels and can take minutes)"
-CALL=("$PY" -m ros2_residual_ik.ros.client call)
-[[ -x "$VENV/bin/residual-ik" ]] && CALL=("$VENV/bin/residual-ik" call)
-"${CALL[@]}" --paper-example --wait "$WAIT" \
+# the program of this tree (as the node above), not whichever residual-ik is installed
+"$PY" -m ros2_residual_ik.cli call --paper-example --wait "$WAIT" \
   --response-timeout "$RESPONSE_TIMEOUT" --echo-trajectory /joint_trajectory &
 CALL_PID=$!
 while kill -0 "$CALL_PID" 2>/dev/null; do
@@ -99,7 +98,7 @@ fi
 
 sleep 1   # the paper's motion ends; the circle starts where it left the arm
 say "streaming a teleop circle (same as: residual-ik teleop-circle --config $PARAMS)…"
-"$PY" -m ros2_residual_ik.ros.client teleop-circle --config "$PARAMS" --duration 5
+"$PY" -m ros2_residual_ik.cli teleop-circle --config "$PARAMS" --duration 5
 CIRCLE_RC=$?
 sleep 5.5   # the mock controller's report of the largest commanded |v|, |a|, |jerk|
 if [[ $ONCE == 1 ]]; then

@@ -1,6 +1,6 @@
-"""Tests of the command line's text parsing, the quaternion conversions and the client's
-formatting helpers. No node is needed."""
-import argparse
+"""Tests of the command line's text parsing, the quaternion conversions and the ROS
+commands of ``residual-ik`` (call, send-target), against stand-in services. No node is
+needed."""
 import math
 import os
 
@@ -11,11 +11,11 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from conftest import ros_import
-from ros2_residual_ik import paper
+from ros2_residual_ik import cli, paper
 from ros2_residual_ik.errors import InvalidTargetError
 from ros2_residual_ik.parsing import ParseError, parse_joint_names, parse_numbers, parse_pose
 from ros2_residual_ik.ros import client
-from ros2_residual_ik.ros.client import ClientError, build_call_request, build_parser, send_plan
+from ros2_residual_ik.ros.client import ClientError, build_call_request, send_plan
 from ros2_residual_ik.transforms import (matrix_to_quaternion, normalize_quaternion,
                                          quaternion_to_matrix)
 
@@ -181,7 +181,7 @@ def test_paper_example_missing_config_is_a_client_error():
 # ---------------------------------------------------------------- argument handling
 
 def parse(*argv):
-    return build_parser().parse_args(list(argv))
+    return cli.build_parser().parse_args(list(argv))
 
 
 def test_call_request_defaults():
@@ -253,21 +253,11 @@ def test_send_plan_errors(argv):
         send_plan(parse("send-target", "--target", "1 2 3 0 0 0 1", *argv))
 
 
-def test_commands_register_on_a_foreign_parser():
-    parser = argparse.ArgumentParser(prog="residual-ik")
-    sub = parser.add_subparsers()
-    client.add_client_commands(sub)
-    args = parser.parse_args(["call", "--target", "1 2 3 0 0 0 1"])
-    assert callable(args.func)
-    args = parser.parse_args(["send-target", "--target", "1 2 3 0 0 0 1", "--count", "3"])
-    assert args.count == 3 and args.topic == "target_pose"
-
-
 @pytest.mark.parametrize("argv", [["call", "--target", "1 2 nope"],
                                   ["send-target", "--target", "1 2"],
                                   ["send-target"]])
 def test_user_errors_give_one_line_and_exit_2(argv, capsys):
-    assert client.main(argv) == client.EXIT_USAGE
+    assert cli.main(argv) == client.EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert "error:" in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
@@ -276,7 +266,7 @@ def test_user_errors_give_one_line_and_exit_2(argv, capsys):
 def test_service_not_available_exit_code(capsys):
     ros_import("rclpy")
     ros_import("ros2_residual_ik_interfaces.srv")
-    code = client.main(["call", "--target", "1 2 3 0 0 0 1", "--wait", "0.3",
+    code = cli.main(["call", "--target", "1 2 3 0 0 0 1", "--wait", "0.3",
                         "--service", f"/no_such_solve_ik_{os.getpid()}"])
     assert code == client.EXIT_UNAVAILABLE
     err = capsys.readouterr().err
@@ -371,7 +361,7 @@ def test_call_round_trip_with_a_stub_service(ros_stub, capsys):
 
     name = f"/stub_solve_ik_{os.getpid()}"
     ros_stub.create_service(srv.SolveIK, name, answer)
-    code = client.main(["call", "--paper-example", "--config", CONFIG, "--service", name,
+    code = cli.main(["call", "--paper-example", "--config", CONFIG, "--service", name,
                         "--wait", "10", "--mode", "speed", "--timeout", "0.5",
                         "--echo-trajectory", traj_topic])
     out = capsys.readouterr().out
@@ -388,7 +378,7 @@ def test_call_round_trip_with_a_stub_service(ros_stub, capsys):
     assert "SUCCESS (1)" in out and "joint7" in out and "3 points over 0.500 s" in out
     assert f"published on {traj_topic}:" in out and out.count("3 points over 0.500 s") == 2
 
-    code = client.main(["call", "--target", "1 2 3 0 0 0 1", "--seed", "0 0",
+    code = cli.main(["call", "--target", "1 2 3 0 0 0 1", "--seed", "0 0",
                         "--joint-names", "a b", "--service", name, "--json"])
     import json
     d = json.loads(capsys.readouterr().out)
@@ -408,7 +398,7 @@ def test_send_target_publishes_count_messages(ros_stub, capsys):
 
     topic = f"/stub_target_pose_{os.getpid()}"
     ros_stub.create_subscription(PoseStamped, topic, on_msg, 10)
-    code = client.main(["send-target", "--target", "0.5 0 1 0 0 0 1", "--frame", "world",
+    code = cli.main(["send-target", "--target", "0.5 0 1 0 0 0 1", "--frame", "world",
                         "--count", "4", "--rate", "40", "--topic", topic, "--wait", "10"])
     assert code == 0
     out = capsys.readouterr().out
@@ -431,7 +421,7 @@ def test_no_response_is_exit_5_without_noise(ros_stub, capfd):
 
     name = f"/stub_slow_solve_ik_{os.getpid()}"
     ros_stub.create_service(srv.SolveIK, name, slow)
-    code = client.main(["call", "--target", "1 2 3 0 0 0 1", "--service", name, "--wait", "10",
+    code = cli.main(["call", "--target", "1 2 3 0 0 0 1", "--service", name, "--wait", "10",
                         "--response-timeout", "0.5"])
     err = capfd.readouterr().err
     assert code == client.EXIT_NO_RESPONSE

@@ -1,20 +1,24 @@
-"""Command-line rclpy client of the residual_ik node.
-
-Two subcommands, registered on an argparse subparsers object by ``add_client_commands``:
+"""The commands of ``residual-ik`` that talk to a running residual_ik node (the program and
+its one parser are ``ros2_residual_ik.cli``):
 
 ``call``
     Call the node's ``solve_ik`` service (ros2_residual_ik_interfaces/srv/SolveIK) once and
     print the response. It stands in for ``ros2 service call`` where the ros2 CLI is missing.
 ``send-target``
     Publish geometry_msgs/PoseStamped targets (teleoperation input) once or as a stream.
+``teleop-circle``
+    Stream targets along a circle around the tip's current pose and report how closely
+    ``joint_states`` follow.
 
+``run_call``, ``run_send_target`` and ``run_teleop_circle`` take the parsed arguments and
+return an exit code; user errors are raised as ``ClientError`` (message and exit code).
 The text parsers (``ros2_residual_ik.parsing``) need no ROS; rclpy and the message
 packages are imported only when a command runs, so a missing ROS is a one-line error.
 
-Exit codes: 0 success; 1 the node answered but found no solution; 2 bad arguments;
-3 ROS packages missing; 4 service not available; 5 no response in time; 130 interrupted.
+Exit codes (the whole program's): 0 success; 1 the node answered but found no solution; 2
+bad input; 3 ROS packages missing; 4 service or joint_states not available; 5 no response
+in time; 130 interrupted.
 """
-import argparse
 import json
 import math
 import os
@@ -25,13 +29,12 @@ from pathlib import Path
 from .. import paper
 from ..config import find_robot_config, load_robot
 from ..errors import ConfigError
-from ..parsing import ParseError, parse_joint_names, parse_numbers, parse_pose
-from ..solver import MODES
+from ..parsing import parse_joint_names, parse_numbers, parse_pose
 from ..transforms import matrix_to_pose
 
 EXIT_OK = 0
 EXIT_NO_SOLUTION = 1
-EXIT_USAGE = 2
+EXIT_BAD_INPUT = 2
 EXIT_ROS_MISSING = 3
 EXIT_UNAVAILABLE = 4
 EXIT_NO_RESPONSE = 5
@@ -60,7 +63,7 @@ ERROR_CODE_NAMES = {
 class ClientError(Exception):
     """An error to report in one line and exit with ``code`` (never a traceback)."""
 
-    def __init__(self, message, code=EXIT_USAGE):
+    def __init__(self, message, code=EXIT_BAD_INPUT):
         super().__init__(message)
         self.code = code
 
@@ -96,7 +99,7 @@ def paper_example(config=None):
 
 
 # --------------------------------------------------------------------------------------
-# Argument handling shared by the two commands
+# Argument handling of call and send-target
 # --------------------------------------------------------------------------------------
 
 def build_call_request(args):
@@ -397,6 +400,10 @@ def run_call(args):
 
 
 def run_send_target(args):
+    if args.target is None:
+        raise ClientError("give --target \"x y z qx qy qz qw\"")
+    if args.frame is None:
+        args.frame = "base_link"
     position, quaternion = parse_pose(args.target, args.position_only)
     count, rate = send_plan(args)
     if args.wait < 0:
@@ -515,144 +522,3 @@ def run_teleop_circle(args):
           f"first second): median {np.median(errors):.2f} mm, max {np.max(errors):.2f} mm; "
           f"largest |v| on joint_states {v:.3f} x the limit")
     return EXIT_OK
-
-
-# --------------------------------------------------------------------------------------
-# argparse wiring
-# --------------------------------------------------------------------------------------
-
-def _add_target_args(p):
-    p.add_argument("--target", metavar='"x y z qx qy qz qw"',
-                   help="target pose: position and quaternion (ROS order x y z w)")
-    p.add_argument("--frame", default=None,
-                   help="frame of the target: the base frame, a fixed frame or any tf "
-                        "frame (default base_link)")
-    p.add_argument("--position-only", action="store_true",
-                   help="ignore the orientation (then --target may be just \"x y z\")")
-
-
-def add_client_commands(subparsers):
-    """Register ``call`` and ``send-target`` on an argparse subparsers object.
-
-    Each subcommand sets ``func`` on the parsed namespace: ``sys.exit(args.func(args))``
-    runs it. ``func`` returns an exit code and never raises for user errors (they are
-    printed as one line on stderr).
-    """
-    call = subparsers.add_parser(
-        "call", help="call the node's solve_ik service once and print the answer",
-        description="Call the residual_ik node's SolveIK service (like `ros2 service call`).")
-    _add_target_args(call)
-    call.add_argument("--seed", metavar='"q1 ... qn"',
-                      help="initial joint positions (default: the node's current state)")
-    call.add_argument("--joint-names", nargs="+", metavar="NAME",
-                      help="names of the --seed positions (default: the robot's order)")
-    call.add_argument("--timeout", type=float, default=None, metavar="S",
-                      help="solver time budget in seconds (default 0 = the node's default)")
-    call.add_argument("--mode", choices=MODES, default=None,
-                      help="objective for the redundancy (default: the node's)")
-    call.add_argument("--no-publish", action="store_true",
-                      help="do not ask the node to publish the trajectory")
-    call.add_argument("--service", default=DEFAULT_SERVICE,
-                      help=f"service name (default {DEFAULT_SERVICE})")
-    call.add_argument("--wait", type=float, default=5.0, metavar="S",
-                      help="seconds to wait for the service to appear (default 5)")
-    call.add_argument("--response-timeout", type=float, default=30.0, metavar="S",
-                      help="seconds to wait for the answer, on top of --timeout (default 30)")
-    call.add_argument("--echo-trajectory", metavar="TOPIC", default=None,
-                      help="also listen on TOPIC (e.g. /joint_trajectory) and print the "
-                           "trajectory the node publishes")
-    call.add_argument("--json", action="store_true", help="print the response as JSON")
-    call.add_argument("--points", type=int, default=12, metavar="N",
-                      help="trajectory points to print at most (default 12)")
-    call.add_argument("--paper-example", action="store_true",
-                      help="use the paper's example: target FK(theta(1)) of seed_7dof, "
-                           "seed theta(0)")
-    call.add_argument("--config", default=None, metavar="YAML",
-                      help=f"robot parameter file for --paper-example (default {DEFAULT_CONFIG})")
-    call.set_defaults(func=_guarded("call", run_call))
-
-    send = subparsers.add_parser(
-        "send-target", help="publish PoseStamped teleop targets once or as a stream",
-        description="Publish geometry_msgs/PoseStamped targets for the node.")
-    _add_target_args(send)
-    send.add_argument("--rate", type=float, default=None, metavar="HZ",
-                      help="messages per second; alone: stream until Ctrl-C")
-    send.add_argument("--duration", type=float, default=None, metavar="S",
-                      help="with --rate: stream for S seconds")
-    send.add_argument("--count", type=int, default=None, metavar="N",
-                      help="publish N messages (at --rate, default 10 Hz)")
-    send.add_argument("--topic", default=DEFAULT_TOPIC,
-                      help=f"topic (default {DEFAULT_TOPIC})")
-    send.add_argument("--wait", type=float, default=2.0, metavar="S",
-                      help="seconds to wait for a subscriber before publishing (default 2)")
-    send.set_defaults(func=_guarded("send-target", _send_target_checked))
-
-    circle = subparsers.add_parser(
-        "teleop-circle", help="stream target_pose along a circle around the current tip "
-                              "and report how closely joint_states follow",
-        description="Teleop as a test: a circle in the base frame's x-y plane, starting at "
-                    "the tip's current pose (from joint_states), streamed at --rate.")
-    circle.add_argument("--config", default=None, metavar="YAML",
-                        help=f"the robot file of the node (default {DEFAULT_CONFIG})")
-    circle.add_argument("--radius", type=float, default=0.05, help="[m] (default 0.05)")
-    circle.add_argument("--turn-hz", type=float, default=0.25,
-                        help="turns per second (default 0.25: 8 cm/s at 5 cm)")
-    circle.add_argument("--rate", type=float, default=50.0, help="targets per second")
-    circle.add_argument("--duration", type=float, default=5.0, metavar="S")
-    circle.add_argument("--topic", default=DEFAULT_TOPIC)
-    circle.add_argument("--wait", type=float, default=10.0, metavar="S",
-                        help="seconds to wait for joint_states (default 10)")
-    circle.set_defaults(func=_guarded("teleop-circle", run_teleop_circle))
-    return call, send, circle
-
-
-def _send_target_checked(args):
-    if args.target is None:
-        raise ClientError("give --target \"x y z qx qy qz qw\"")
-    if args.frame is None:
-        args.frame = "base_link"
-    return run_send_target(args)
-
-
-def _guarded(name, run):
-    """``run`` with ClientError and Ctrl-C turned into a message and an exit code."""
-
-    def guarded(args):
-        try:
-            return run(args)
-        except ClientError as exc:
-            print(f"residual-ik {name}: error: {exc}", file=sys.stderr)
-            return exc.code
-        except ParseError as exc:
-            print(f"residual-ik {name}: error: {exc}", file=sys.stderr)
-            return EXIT_USAGE
-        except KeyboardInterrupt:
-            print(f"residual-ik {name}: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
-        except BrokenPipeError:  # e.g. `residual-ik call ... | head`: stop quietly
-            try:
-                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-            except OSError:
-                pass
-            return EXIT_OK
-
-    guarded.__name__ = getattr(run, "__name__", name)
-    return guarded
-
-
-def build_parser(prog="residual-ik"):
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-    add_client_commands(sub)
-    return parser
-
-
-def main(argv=None):
-    """``python -m ros2_residual_ik.ros.client call|send-target ...``"""
-    args = build_parser().parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
