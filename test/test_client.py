@@ -296,9 +296,16 @@ def test_format_response():
 
 
 def test_error_code_names_match_the_srv_constants():
+    """The client names an answer's code by the constant SolveIK.srv declares for it (read
+    through ros/codes.py), and a code it does not declare as UNKNOWN."""
     srv = ros_import("ros2_residual_ik_interfaces.srv")
-    for code, name in client.ERROR_CODE_NAMES.items():
-        assert getattr(srv.SolveIK.Response, name) == code
+    Response = srv.SolveIK.Response
+    names = [n for n in dir(Response) if n.isupper() and isinstance(getattr(Response, n), int)]
+    assert {"SUCCESS", "NO_IK_SOLUTION", "TIMED_OUT", "FRAME_TRANSFORM_FAILURE"} <= set(names)
+    for name in names:
+        resp = Response(error_code=getattr(Response, name))
+        assert client.response_to_dict(resp)["error_name"] == name
+    assert client.response_to_dict(Response(error_code=12345))["error_name"] == "UNKNOWN"
 
 
 # ---------------------------------------------------------------- against a stand-in server

@@ -12,8 +12,9 @@ its one parser are ``ros2_residual_ik.cli``):
 
 ``run_call``, ``run_send_target`` and ``run_teleop_circle`` take the parsed arguments and
 return an exit code; user errors are raised as ``ClientError`` (message and exit code).
-The text parsers (``ros2_residual_ik.parsing``) need no ROS; rclpy and the message
-packages are imported only when a command runs, so a missing ROS is a one-line error.
+The text parsers (``ros2_residual_ik.parsing``) need no ROS; rclpy, the message packages
+and ``codes`` (the error codes, read from the interface package) are imported only when a
+command runs, so a missing ROS is a one-line error.
 
 Exit codes (the whole program's): 0 success; 1 the node answered but found no solution; 2
 bad input; 3 ROS packages missing; 4 service or joint_states not available; 5 no response
@@ -43,21 +44,6 @@ EXIT_INTERRUPTED = 130
 DEFAULT_SERVICE = "/solve_ik"
 DEFAULT_TOPIC = "target_pose"
 DEFAULT_CONFIG = "seed_7dof.yaml"
-
-# moveit_msgs/msg/MoveItErrorCodes values, as declared in SolveIK.srv.
-ERROR_CODE_NAMES = {
-    1: "SUCCESS",
-    99999: "FAILURE",
-    -1: "PLANNING_FAILED",
-    -2: "INVALID_MOTION_PLAN",
-    -6: "TIMED_OUT",
-    -15: "INVALID_GROUP_NAME",
-    -16: "INVALID_GOAL_CONSTRAINTS",
-    -17: "INVALID_ROBOT_STATE",
-    -18: "INVALID_LINK_NAME",
-    -21: "FRAME_TRANSFORM_FAILURE",
-    -31: "NO_IK_SOLUTION",
-}
 
 
 class ClientError(Exception):
@@ -203,12 +189,13 @@ def _make_request(fields):
 
 
 def response_to_dict(resp):
-    """A JSON-ready dict of a SolveIK response."""
+    """A JSON-ready dict of a SolveIK response; the code's name is from ``codes``."""
+    from .codes import code_name
     traj = resp.trajectory
     return {
         "success": bool(resp.success),
         "error_code": int(resp.error_code),
-        "error_name": ERROR_CODE_NAMES.get(int(resp.error_code), "UNKNOWN"),
+        "error_name": code_name(resp.error_code),
         "message": resp.message,
         "solution": {"name": list(resp.solution.name),
                      "position": [float(v) for v in resp.solution.position]},
