@@ -11,12 +11,18 @@ IK node's robot file: a path, or the name of a shipped one.
 
 Interfaces: subscribes ``joint_trajectory`` (trajectory_msgs/JointTrajectory); publishes
 ``joint_states`` (sensor_msgs/JointState) at ``state_publish_rate``.
+
+With ``report_period`` > 0 it logs its report (``Report``) when the report changes: at once
+when the arm starts or comes to rest, at most once per ``report_period`` while trajectories
+arrive or the largest |v|, |a|, |jerk| grow; an unchanged report is not logged again.
 """
 from __future__ import annotations
 
 import sys
 import threading
 from collections import deque
+from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 import rclpy
@@ -50,6 +56,30 @@ def message_from_joint_trajectory(msg: JointTrajectory) -> Message:
                    times, column("positions"), column("velocities"), column("accelerations"))
 
 
+@dataclass(frozen=True)
+class Report:
+    """The controller's state as logged: trajectories received and rejected, whether the
+    commanded state moves, the motions so far (rest to rest), and the largest commanded
+    |v|, |a|, |jerk| against the limits over the current motion (moving) or the last one
+    (at rest), at the printed precision."""
+
+    received: int
+    rejected: int
+    moving: bool
+    motions: int
+    peaks: tuple
+
+    def line(self) -> str:
+        counts = f"{self.received} trajectories received, {self.rejected} rejected"
+        if self.motions == 0:
+            return f"at rest: {counts}"
+        v, a, j = self.peaks
+        where = (f"moving (motion {self.motions})" if self.moving
+                 else f"at rest after motion {self.motions}")
+        return (f"{where}: {counts}; largest commanded |v| {v:.3f}, |a| {a:.3f}, "
+                f"|jerk| {j:.3f} x the limits {'so far' if self.moving else 'in that motion'}")
+
+
 class MockJointTrajectoryController(Node):
     """The controller model on a timer at ``update_rate``, fed by ``joint_trajectory``.
     ``history`` keeps the last ``history_length`` commanded states (time [ns], position,
@@ -64,8 +94,10 @@ class MockJointTrajectoryController(Node):
                "interpolate_from_desired_state": (
                    False, "bridge from the last command (true) or the measured state"),
                "history_length": (0, "commanded states kept in memory (0: none)"),
-               "report_period": (0.0, "log the largest commanded |v|, |a|, |jerk| against "
-                                      "the limits this often [s] (0: never)")}
+               "report_period": (0.0, "log the report (trajectories, motion, largest "
+                                      "commanded |v|, |a|, |jerk| against the limits) when "
+                                      "it changes, at most this often while it keeps "
+                                      "changing [s] (0: never)")}
         for name, (default, text) in own.items():
             if not self.has_parameter(name):
                 self.declare_parameter(name, default, ParameterDescriptor(description=text))
@@ -91,11 +123,16 @@ class MockJointTrajectoryController(Node):
         self._state_pub = self.create_publisher(JointState, "joint_states", 10)
         self.create_timer(1.0 / values["update_rate"], self._update)
         self.create_timer(1.0 / values["state_publish_rate"], self._publish_state)
-        self._peak = np.zeros(3)           # largest |v|, |a|, |jerk| / limit since a report
+        self._peak = np.zeros(3)           # largest |v|, |a|, |jerk| / limit of the motion
         self._previous = None              # (time [ns], acceleration) of the last tick
+        self._moving = False
+        self._motions = 0
         self.received = 0
-        if values["report_period"] > 0:
-            self.create_timer(float(values["report_period"]), self._report)
+        self._logged: Optional[Report] = None   # the last report logged, and when [ns]
+        self._logged_at = 0
+        self._report_period = int(float(values["report_period"]) * 1e9)
+        if self._report_period > 0:
+            self.create_timer(min(0.1, float(values["report_period"])), self._check_report)
 
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -113,11 +150,16 @@ class MockJointTrajectoryController(Node):
             self.rejected += 1
             self.get_logger().warning(f"trajectory rejected: {exc}")
 
-    def _update(self) -> None:
-        now = self._now()
+    def _update(self, now: Optional[int] = None) -> None:
+        now = self._now() if now is None else now
         with self._lock:
             c = self.model.update(now)
         r = self.robot
+        moving = bool(np.any(c.velocity) or np.any(c.acceleration))
+        if moving and not self._moving:
+            self._motions += 1
+            self._peak = np.zeros(3)
+        self._moving = moving
         peak = [np.max(np.abs(c.velocity) / r.max_velocity),
                 np.max(np.abs(c.acceleration) / r.max_acceleration), 0.0]
         if self._previous is not None and now > self._previous[0]:
@@ -128,12 +170,25 @@ class MockJointTrajectoryController(Node):
         if self._record:
             self.history.append((now, c.position, c.velocity, c.acceleration))
 
-    def _report(self) -> None:
-        v, a, j = self._peak
-        self._peak = np.zeros(3)
-        self.get_logger().info(
-            f"{self.received} trajectories received, {self.rejected} rejected; largest "
-            f"commanded |v| {v:.3f}, |a| {a:.3f}, |jerk| {j:.3f} x the limits")
+    def report(self) -> Report:
+        return Report(self.received, self.rejected, self._moving, self._motions,
+                      tuple(round(float(x), 3) for x in self._peak))
+
+    def _check_report(self, now: Optional[int] = None) -> Optional[str]:
+        """Log the report if it is not the last one logged: at once when a motion started
+        or ended, else once ``report_period`` has passed since the last line. Returns the
+        line logged, or None."""
+        now = self._now() if now is None else now
+        report, last = self.report(), self._logged
+        if report == last:
+            return None
+        if (last is not None and (report.moving, report.motions) == (last.moving, last.motions)
+                and now - self._logged_at < self._report_period):
+            return None
+        self._logged, self._logged_at = report, now
+        line = report.line()
+        self.get_logger().info(line)
+        return line
 
     def _publish_state(self) -> None:
         with self._lock:
