@@ -100,7 +100,8 @@ sleep 1   # the paper's motion ends; the circle starts where it left the arm
 say "streaming a teleop circle (same as: residual-ik teleop-circle --config $PARAMS)…"
 "$PY" -m ros2_residual_ik.cli teleop-circle --config "$PARAMS" --duration 5
 CIRCLE_RC=$?
-sleep 5.5   # the mock controller's report of the largest commanded |v|, |a|, |jerk|
+sleep 2   # the arm comes to rest: the mock controller logs the circle's largest
+          # commanded |v|, |a|, |jerk| against the limits
 if [[ $ONCE == 1 ]]; then
   stop_node
   [[ $CALL_RC -ne 0 ]] && exit "$CALL_RC"
