@@ -277,7 +277,7 @@ def make_peers(robot, names, budget, log, tracik_eps=TRACIK_EPS):
         except ImportError as exc:
             pkg = "pytracik" if name == "trac_ik" else "roboticstoolbox-python"
             skipped[name] = f"not installed ({exc}); pip install {pkg}"
-            log(f"[{robot.name}] {name} skipped: {pkg} is not installed (bench/README.md)")
+            log(f"[{robot.name}] {name} skipped: {pkg} is not installed (docs/benchmarks.md)")
             continue
         except Exception as exc:
             skipped[name] = f"{type(exc).__name__}: {exc}"
@@ -860,7 +860,7 @@ def main(argv=None):
     parser = add_arguments(argparse.ArgumentParser(
         prog="bench/ik_bench.py",
         description="IK benchmark on TRAC-IK's protocol, with TRAC-IK and the Robotics "
-                    "Toolbox side by side when installed (see bench/README.md)."))
+                    "Toolbox side by side when installed (see docs/benchmarks.md)."))
     argv = sys.argv[1:] if argv is None else list(argv)
     return run_from_args(parser.parse_args(argv),
                          command=" ".join(["bench/ik_bench.py"] + argv))

@@ -124,7 +124,7 @@ def _finite(values):
 
 
 def _seed_defective(ctx, seed) -> bool:
-    """Whether a non-empty seed breaks the README's seed rules."""
+    """Whether a non-empty seed breaks the seed rules of docs/node.md."""
     robot = ctx.robot
     if max(len(seed.name), len(seed.position), len(seed.velocity),
            len(seed.effort)) > MAX_JOINT_STATE_LENGTH:
@@ -151,7 +151,7 @@ def _seed_defective(ctx, seed) -> bool:
 
 
 def allowed_codes(ctx, request) -> set:
-    """The codes the README allows for ``request``: one per defect it has; a request with
+    """The codes docs/node.md allows for ``request``: one per defect it has; a request with
     none may be solved or not (and may be refused by a Cartesian plan). TIMED_OUT (busy) is
     allowed for any request sent over DDS and is added by the caller."""
     codes = set()

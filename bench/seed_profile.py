@@ -1,4 +1,4 @@
-"""Where the time of a solve goes, from each kind of start (README, "Speed from any seed").
+"""Where the time of a solve goes, from each kind of start (docs/solver.md, "Speed from any seed").
 
 For real URDFs (bench/real_urdfs.py) and N random targets FK(q), this measures with the
 solver's defaults:

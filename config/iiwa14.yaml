@@ -30,5 +30,5 @@
       tolerance: 1.0e-5
       timeout: 0.005
       # residual: the solver's default, rotvec, is what the benchmark measures best;
-      # residual: xyz is the paper's eq. 7 (README, Options).
+      # residual: xyz is the paper's eq. 7 (docs/solver.md, Options).
       limit_strategy: shrink

@@ -3,7 +3,7 @@
 #   1. a throwaway venv with colcon (colcon-common-extensions) and the ROS 2 Jazzy wheels,
 #      standing in for /opt/ros/jazzy;
 #   2. a fresh copy of this repository in <tmp>/ws/src/ros2_residual_ik, built with the
-#      README's colcon command;
+#      colcon command of docs/colcon.md;
 #   3. from the install tree, outside the source tree: `residual-ik paper-example`, which
 #      finds the robot file through the ament index; then the installed residual_ik_node,
 #      called once with `residual-ik call`, its answer checked by FK.
@@ -41,7 +41,7 @@ export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH"
 say "  colcon-core $(python -c 'import colcon_core; print(colcon_core.__version__)') \
 ($((SECONDS - start)) s)"
 
-# 2. a fresh copy in ws/src, built as the README says (the files git tracks, plus new
+# 2. a fresh copy in ws/src, built as docs/colcon.md says (the files git tracks, plus new
 #    ones not yet committed, so that a local run checks the working tree)
 mkdir -p "$WS/src/ros2_residual_ik"
 git -C "$ROOT" ls-files -z --cached --others --exclude-standard \
@@ -58,7 +58,7 @@ say "colcon build in $WS…"
 # that package as a source checkout beside the project, ws/src/tf2_msgs.
 cp -r "$ROOT/vendor/tf2_msgs" "$WS/src/tf2_msgs"
 rm -f "$WS/src/tf2_msgs/COLCON_IGNORE"
-# The README's command
+# The command of docs/colcon.md
 if ! (cd "$WS" && AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" \
       colcon build --base-paths src src/ros2_residual_ik/ros2_residual_ik_interfaces \
       --event-handlers console_cohesion- summary+ > "$WORK/build.log" 2>&1); then

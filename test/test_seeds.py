@@ -164,7 +164,7 @@ def test_without_a_seed_the_nearest_sample_may_start(robots):
         assert result.success
         assert_solution(robot, result.q, target)
         first += result.restarts == 0
-    # mid-limits alone converged on ~50 % of first attempts on puma560 (README)
+    # mid-limits alone converged on ~50 % of first attempts on puma560 (docs/solver.md)
     assert first >= 28
 
 
