@@ -5,7 +5,7 @@ free joint corrections delta^A (eqs. 23-26).
 With m residual rows taking part (6, or fewer for position-only IK and zero weights) the
 partition is m x m (J^R) and m x (n-m) (J^A), and dA has k = n - m components.
 
-The minimisation (see the README, "Case 2: the minimiser of eq. 21", for the measurement
+The minimisation (see docs/solver.md, "Case 2: the minimiser of eq. 21", for the measurement
 behind the choice):
 
 * k = 1 (every 7-joint arm): the interval [L, U] of eqs. 25-26. Z of M2/M3 and their sums

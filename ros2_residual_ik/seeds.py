@@ -11,7 +11,7 @@ configurations whose tip poses are nearest the target, in the distance
 (``reach``: the largest tip distance from the base in the sample, so that both terms are
 lengths squared), then from random joint vectors. A solve without a seed, in speed mode,
 starts from the nearest sample when mid-limits is ``SWAP_FACTOR`` times farther; a given
-seed always goes first. README, "Speed from any seed", has the measurements
+seed always goes first. docs/solver.md, "Speed from any seed", has the measurements
 (bench/seed_profile.py).
 """
 from __future__ import annotations

@@ -79,7 +79,7 @@ class Settings:
     max_iterations: int = 100         # per attempt
     stall_window: int = 4             # an attempt that has not halved G in this many
     #                                   iterations stops as a local minimum (8 before:
-    #                                   README, "Speed from any seed")
+    #                                   docs/solver.md, "Speed from any seed")
     restarts: bool = True             # restarts within the timeout
     restart_seeds: str = "table"      # table: the sampled poses nearest the target first
     #                                   (seeds.py), then random | random: random only
@@ -324,7 +324,7 @@ SEED_SPREAD = 1.0
 
 
 class _Starts:
-    """Speed mode's restart starts, in order (README, "Speed from any seed"): ``first``
+    """Speed mode's restart starts, in order (docs/solver.md, "Speed from any seed"): ``first``
     (mid-limits, when a table sample went before it), the seed table's samples whose tips
     are nearest the target, then joint vectors uniform within the limits. Distance and
     objective modes draw their "uniform" starts from here too, so they try every start

@@ -1,4 +1,4 @@
-"""A speed-mode solve in one compiled call (beyond the paper; README, "Speed from any
+"""A speed-mode solve in one compiled call (beyond the paper; docs/solver.md, "Speed from any
 seed").
 
 Speed mode returns the first solution, and most solves need one or two attempts. Done

@@ -2,7 +2,7 @@
 publishes it: one DiagnosticStatus per task, named "<node>: <task>", with the hardware id
 and key/value pairs, once a period on /diagnostics.
 
-Tasks and levels (thresholds are ``diagnostics.*`` parameters, README "Diagnostics"):
+Tasks and levels (thresholds are ``diagnostics.*`` parameters, docs/node.md "Diagnostics"):
 
   IK solver    ERROR no robot model, or an internal error (FAILURE) in the period;
                WARN  at least ``failure_ratio_warn`` of the period's requests failed;

@@ -119,7 +119,7 @@ NODE_PARAMETERS = [
                   boolean),
     ParameterSpec("teleop.approximate_max_error", 0.01, "largest position error [m] (and "
                   "orientation error [rad]) an approximate teleop goal may have", positive),
-    # -- load: the solve_ik service's queue (README: Load and busy answers) --
+    # -- load: the solve_ik service's queue (docs/node.md: the service queue) --
     ParameterSpec("service.qos_depth", 10, "depth of the solve_ik request queue in DDS "
                   "(reliable, keep last; 10 as ROS's default): requests beyond it while the "
                   "node cannot take them off are lost in DDS, unseen by the node; a deeper "
@@ -131,7 +131,7 @@ NODE_PARAMETERS = [
                   "more is answered TIMED_OUT (busy) at once", count_up_to(100_000)),
     ParameterSpec("service.max_queue_wait", 0.02, "a request that has waited this long "
                   "[s] for a worker is answered TIMED_OUT (busy)", positive),
-    # -- input bounds (README: Error codes) --
+    # -- input bounds (docs/node.md: Error codes) --
     ParameterSpec("limits.max_frame_id_length", 256, "longest header.frame_id accepted; "
                   "a longer one is answered FRAME_TRANSFORM_FAILURE", count_up_to(1_000_000)),
     ParameterSpec("limits.max_joint_state_length", 256, "most entries in any array of a "
@@ -140,7 +140,7 @@ NODE_PARAMETERS = [
                   count_up_to(1_000_000)),
 ]
 
-# tf lookups, /diagnostics and RViz markers (README "Frames", "Diagnostics", "Markers")
+# tf lookups, /diagnostics and RViz markers (docs/node.md)
 INTERFACE_PARAMETERS = [
     ParameterSpec("tf.enabled", True, "look target frames up in the tf tree (/tf and "
                   "/tf_static; tf2_ros when it is installed)", boolean, read_only=True),
@@ -221,7 +221,7 @@ _SOLVER_TEXT = {
 # parameter has no null. `history` is a debugging aid of the core, not a node setting.
 SOLVER_PARAMETERS = [
     ParameterSpec(f"solver.{f.name}", f.default,
-                  _SOLVER_TEXT.get(f.name, "solver setting (README: Options)"), anything)
+                  _SOLVER_TEXT.get(f.name, "solver setting (docs/solver.md: Options)"), anything)
     for f in fields(Settings) if f.default is not None and f.name != "history"]
 
 SPECS = {s.name: s for s in NODE_PARAMETERS + INTERFACE_PARAMETERS + TRAJECTORY_PARAMETERS
@@ -283,7 +283,7 @@ def _cell(value: Any) -> str:
 
 
 def markdown_table() -> str:
-    """The README's parameter table, one row per declared parameter of this table
+    """docs/node.md's parameter table, one row per declared parameter of this table
     (``python -m ros2_residual_ik.ros.parameters`` prints it)."""
     rows = ["| parameter | default | allowed | changeable at runtime | description |",
             "|---|---|---|---|---|"]
