@@ -12,6 +12,8 @@ from builtin_interfaces.msg import Time  # noqa: E402
 
 from ros2_residual_ik import load_robot  # noqa: E402
 from ros2_residual_ik.ros import diagnostics as d  # noqa: E402
+from ros2_residual_ik.ros.codes import (FAILURE, FRAME_TRANSFORM_FAILURE,  # noqa: E402
+                                        NO_IK_SOLUTION, SUCCESS)
 from ros2_residual_ik.ros.markers import answer_markers  # noqa: E402
 from visualization_msgs.msg import Marker  # noqa: E402
 
@@ -28,9 +30,9 @@ def window(*codes):
 def test_solver_levels():
     assert d.solver_level(False, window(), T)[0] == d.ERROR
     assert d.solver_level(True, window(), T) == (d.OK, "ready")
-    assert d.solver_level(True, window(1, 1, -31), T)[0] == d.OK         # 1 of 3 failed
-    assert d.solver_level(True, window(1, -31), T)[0] == d.WARN          # half failed
-    level, message = d.solver_level(True, window(1, 1, 1, d.FAILURE), T)
+    assert d.solver_level(True, window(SUCCESS, SUCCESS, NO_IK_SOLUTION), T)[0] == d.OK  # 1 of 3
+    assert d.solver_level(True, window(SUCCESS, NO_IK_SOLUTION), T)[0] == d.WARN  # half failed
+    level, message = d.solver_level(True, window(SUCCESS, SUCCESS, SUCCESS, FAILURE), T)
     assert level == d.ERROR and "internal" in message
 
 
@@ -62,8 +64,8 @@ def test_teleop_levels():
 
 
 def test_frames_level():
-    assert d.frames_level(window(1, 1))[0] == d.OK
-    assert d.frames_level(window(1, d.FRAME_TRANSFORM_FAILURE))[0] == d.WARN
+    assert d.frames_level(window(SUCCESS, SUCCESS))[0] == d.OK
+    assert d.frames_level(window(SUCCESS, FRAME_TRANSFORM_FAILURE))[0] == d.WARN
 
 
 def test_reporter_counts_per_period_and_names_each_status():
@@ -73,7 +75,7 @@ def test_reporter_counts_per_period_and_names_each_status():
     kw = dict(hardware_id="arm_1", robot=robot, joint_state=(0.1, []),
               lag=0.01, thresholds=T, frames={"tf": "tf_topics"})
     kw["stamp"] = Time(sec=5)
-    first = reporter.report(window=window(1, 1), stats=stats, **kw)
+    first = reporter.report(window=window(SUCCESS, SUCCESS), stats=stats, **kw)
     names = [s.name for s in first.status]
     assert names == ["left/residual_ik: IK solver", "left/residual_ik: joint states",
                      "left/residual_ik: teleop", "left/residual_ik: frames"]
@@ -92,7 +94,7 @@ def test_markers_of_an_answer():
     robot = load_robot(config_path("seed_7dof"))
     target = robot.fk(np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]))
     reached = robot.fk(np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.71]))
-    msg = answer_markers("base_link", Time(), 1, "SUCCESS", target, reached, scale=0.2)
+    msg = answer_markers("base_link", Time(), SUCCESS, "SUCCESS", target, reached, scale=0.2)
     kinds = [(m.id, m.type, m.action) for m in msg.markers]
     assert kinds == [(0, Marker.ARROW, Marker.ADD), (1, Marker.ARROW, Marker.ADD),
                      (2, Marker.LINE_LIST, Marker.ADD), (3, Marker.TEXT_VIEW_FACING,
@@ -102,7 +104,7 @@ def test_markers_of_an_answer():
                        [reached[:3, 3], target[:3, 3]])
     assert msg.markers[0].scale.x == pytest.approx(0.2)
     assert msg.markers[1].color.a == 0.5 and msg.markers[0].color.g > 0.5
-    failed = answer_markers("base_link", Time(), -21, "FRAME", None, reached)
+    failed = answer_markers("base_link", Time(), FRAME_TRANSFORM_FAILURE, "FRAME", None, reached)
     assert [m.action for m in failed.markers] == [Marker.DELETE, Marker.ADD, Marker.DELETE,
                                                   Marker.ADD]
     assert failed.markers[3].color.r > 0.8 and failed.markers[3].color.g < 0.2

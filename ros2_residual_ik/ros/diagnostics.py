@@ -28,12 +28,10 @@ from typing import Optional
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+from .codes import FAILURE, FRAME_TRANSFORM_FAILURE, SUCCESS
+
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", DiagnosticStatus.STALE: "STALE"}
-
-# SolveIK error codes (MoveItErrorCodes values), to keep this module free of the
-# interface package
-SUCCESS, FAILURE, FRAME_TRANSFORM_FAILURE = 1, 99999, -21
 
 
 @dataclass

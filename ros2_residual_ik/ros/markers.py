@@ -12,10 +12,10 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..transforms import matrix_to_pose
+from .codes import NO_IK_SOLUTION, SUCCESS
 
 NAMESPACE = "residual_ik"
 TARGET, REACHED, ERROR_LINE, TEXT = range(4)
-SUCCESS, NO_IK_SOLUTION = 1, -31
 
 COLOURS = {"success": (0.1, 0.8, 0.2), "no_solution": (1.0, 0.55, 0.0),
            "refused": (0.9, 0.1, 0.1)}
