@@ -37,13 +37,16 @@ from pathlib import Path
 
 import numpy as np
 
+ROOT = str(Path(__file__).resolve().parent.parent)
 try:
     import ros2_residual_ik  # noqa: F401
 except ImportError:  # run from a checkout without the package installed
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ik_bench import (_git_state, _loadavg, _version, fk_agreement,  # noqa: E402
-                      sample_problems)
+    sys.path.insert(0, ROOT)
+if ROOT not in sys.path:  # run as a script: bench.* from the checkout
+    sys.path.append(ROOT)
+from bench.common import percentiles  # noqa: E402
+from bench.ik_bench import (_git_state, _loadavg, _version, fk_agreement,  # noqa: E402
+                            sample_problems)
 
 from ros2_residual_ik import Solver, kinematics, load_robot, redundancy  # noqa: E402
 from ros2_residual_ik.config import find_robot_config  # noqa: E402
@@ -163,8 +166,7 @@ def times_summary(recs):
     return {"n": len(recs), "success": float(np.mean(good & (t <= BUDGET))),
             "accurate": float(good.mean()),
             "in_time": float(np.mean(t <= BUDGET + DEADLINE_SLACK)),
-            "median_ms": float(np.median(t) * 1e3),
-            "p99_ms": float(np.percentile(t, 99) * 1e3), "max_ms": float(t.max() * 1e3),
+            **percentiles(t * 1e3, "ms"),
             "over_deadline_slack": int(np.sum(t > BUDGET + DEADLINE_SLACK))}
 
 
@@ -257,10 +259,7 @@ def part_deadline(robot, targets, log):
         t = np.array([r["time"] for r in recs[s.label]])
         cpu = np.array([r["cpu"] for r in recs[s.label]])
         kept = t[t - cpu < DESCHEDULED]
-        out[s.label] = {"n": len(t), "unreachable": len(far),
-                        "median_ms": float(np.median(t) * 1e3),
-                        "p99_ms": float(np.percentile(t, 99) * 1e3),
-                        "max_ms": float(t.max() * 1e3),
+        out[s.label] = {**percentiles(t * 1e3, "ms"), "unreachable": len(far),
                         "p99_over_budget_ms": float((np.percentile(t, 99) - BUDGET) * 1e3),
                         "over_budget_plus_slack": int(np.sum(t > BUDGET + DEADLINE_SLACK)),
                         "descheduled": int(np.sum(t - cpu >= DESCHEDULED)),

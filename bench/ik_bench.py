@@ -50,10 +50,13 @@ from pathlib import Path
 
 import numpy as np
 
+ROOT = str(Path(__file__).resolve().parent.parent)
 try:
     import ros2_residual_ik  # noqa: F401
 except ImportError:  # run from a checkout without the package installed
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    sys.path.insert(0, ROOT)
+if ROOT not in sys.path:  # run as a script: bench.* from the checkout
+    sys.path.append(ROOT)
 from ros2_residual_ik import Solver, load_robot  # noqa: E402
 from ros2_residual_ik.config import find_robot_config  # noqa: E402
 from ros2_residual_ik.oracle import check_solution, pose_errors  # noqa: E402
@@ -92,7 +95,7 @@ def resolve_robot(name):
     Returns (robot, where it came from, warnings)."""
     import warnings
 
-    from real_urdfs import ARMS_BY_NAME, urdf_path
+    from bench.real_urdfs import ARMS_BY_NAME, urdf_path
     arm = ARMS_BY_NAME.get(name)
     if arm is None or name.startswith("config:"):
         path = find_robot_config(name.split(":", 1)[-1])
@@ -834,7 +837,7 @@ def run_from_args(args, command=None):
         out = base / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     robots = [r.strip() for r in args.robots.split(",") if r.strip()]
     if robots == ["all-arms"]:
-        from real_urdfs import ARMS
+        from bench.real_urdfs import ARMS
         robots = [a.name for a in ARMS if not a.refused]
     kinds = [k.strip() for k in args.seeds.split(",") if k.strip()]
     bad = [k for k in kinds if k not in SEED_KINDS]

@@ -21,113 +21,48 @@ client:
 Results: bench/results/node_bench-<time>.json and .md (gitignored); progress on stderr.
 """
 import argparse
-import datetime
-import json
 import os
-import platform
-import subprocess
 import sys
-import threading
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.pop("ROS_LOCALHOST_ONLY", None)
+if __package__ in (None, ""):          # run as a script: the repository root first
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
-import rclpy  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from rcl_interfaces.srv import GetParameters  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from bench.common import (RESULTS, ROOT, circle, home, joint_range, load_average,  # noqa: E402
+                          local_dds, percentiles, report_header, write_report)
+from bench.common import progress as _progress  # noqa: E402
+from bench.harness import BenchClient, NodeProcess, joint_state  # noqa: E402
+from bench.harness import pose_stamped as pose_msg  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
-from ros2_residual_ik.ros.conversions import pose_stamped_from_matrix  # noqa: E402
-from ros2_residual_ik_interfaces.srv import SolveIK  # noqa: E402
 
+local_dds()
 SEVEN_DOF = ["seed_7dof", "panda", "iiwa14"]
 
 
 def progress(text):
-    print(f"[node_bench {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
+    _progress("node_bench", text)
 
 
-def pose_msg(T, stamp=None):
-    return pose_stamped_from_matrix(T, "", stamp)
-
-
-def percentiles(values_ms):
-    a = np.asarray(values_ms, dtype=float)
-    if a.size == 0:
-        return {}
-    return {"n": int(a.size), "median_ms": float(np.median(a)),
-            "p90_ms": float(np.percentile(a, 90)), "p99_ms": float(np.percentile(a, 99)),
-            "max_ms": float(np.max(a)), "mean_ms": float(np.mean(a))}
-
-
-class Client:
+class Client(BenchClient):
     def __init__(self, domain, robot):
+        from rcl_interfaces.srv import GetParameters
+        super().__init__(domain, "node_bench", outputs=True)
         self.robot = robot
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, domain_id=domain)
-        self.node = rclpy.create_node("node_bench", context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.cli = self.node.create_client(SolveIK, "solve_ik")
         self.param_cli = self.node.create_client(GetParameters, "residual_ik/get_parameters")
-        self.js_pub = self.node.create_publisher(JointState, "joint_states", 10)
-        self.target_pub = self.node.create_publisher(PoseStamped, "target_pose", 10)
-        self.lock = threading.Lock()
-        self.trajectories = []   # (receive time, last point positions)
-        self.stats = {}
-        self.node.create_subscription(JointTrajectory, "joint_trajectory", self._on_traj, 100)
-        self.node.create_subscription(String, "residual_ik/stats", self._on_stats, 10)
-
-    def _on_traj(self, msg):
-        t = time.monotonic()
-        with self.lock:
-            self.trajectories.append((t, np.array(msg.points[-1].positions)))
-
-    def _on_stats(self, msg):
-        with self.lock:
-            self.stats = json.loads(msg.data)
-
-    def start(self):
-        """Spin on a thread of its own. (spin_until_future_complete per call made
-        rclpy's executor slower with every call: 5 ms to 170 ms median over 1000 calls.)"""
-        self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
-        self.spinner.start()
-
-    def call(self, request, timeout=10.0, client=None):
-        done = threading.Event()
-        future = (client or self.cli).call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        done.wait(timeout)
-        return future.result()
 
     def publish_state(self, q):
-        msg = JointState()
-        msg.header.stamp = self.node.get_clock().now().to_msg()
-        msg.name = self.robot.joint_names
-        msg.position = [float(v) for v in q]
-        self.js_pub.publish(msg)
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
+        self.js_pub.publish(joint_state(self.robot, q,
+                                        stamp=self.node.get_clock().now().to_msg()))
 
 
 def service_bench(client, robot, calls, rng, label):
     rows = []
-    lo = np.where(robot.limited, robot.lower, -np.pi)
-    hi = np.where(robot.limited, robot.upper, np.pi)
+    lo, hi = joint_range(robot)
     for k in range(calls):
         q = rng.uniform(lo, hi)
-        req = SolveIK.Request()
+        req = client.SolveIK.Request()
         req.target = pose_msg(robot.fk(q))
         if label == "near":
             seed = np.clip(q + rng.uniform(-0.1, 0.1, robot.n), lo, hi)
@@ -145,9 +80,9 @@ def service_bench(client, robot, calls, rng, label):
             progress(f"  {robot.name} {label}: {k + 1}/{calls} calls, median "
                      f"{np.median(done):.2f} ms, p99 {np.percentile(done, 99):.2f} ms")
     rt = [r[0] for r in rows]
-    summary = percentiles(rt)
+    summary = percentiles(rt, "ms")
     summary["success_rate"] = float(np.mean([r[1] for r in rows]))
-    summary["solve_time"] = percentiles([r[2] for r in rows])
+    summary["solve_time"] = percentiles([r[2] for r in rows], "ms")
     summary["overhead_median_ms"] = float(np.median(np.array(rt) - np.array(
         [r[2] for r in rows])))
     return summary
@@ -156,6 +91,7 @@ def service_bench(client, robot, calls, rng, label):
 def transport_baseline(client, calls):
     """Round trip of the node's own get_parameters service: the same executor and DDS
     path with (almost) no work in the callback."""
+    from rcl_interfaces.srv import GetParameters
     client.param_cli.wait_for_service(timeout_sec=10.0)
     req = GetParameters.Request(names=["solver.tolerance"])
     times = []
@@ -163,12 +99,11 @@ def transport_baseline(client, calls):
         t0 = time.perf_counter()
         client.call(req, client=client.param_cli)
         times.append((time.perf_counter() - t0) * 1e3)
-    return percentiles(times)
+    return percentiles(times, "ms")
 
 
 def stream_bench(client, robot, seconds, rate):
-    q_home = robot.mid + 0.3 * (np.where(robot.limited, robot.upper, np.pi) - robot.mid)
-    q_home = np.clip(q_home, robot.lower, robot.upper)
+    q_home = home(robot)
     T0 = robot.fk(q_home)
     period = 1.0 / rate
     count = int(seconds * rate)
@@ -185,9 +120,7 @@ def stream_bench(client, robot, seconds, rate):
         wait = deadline - time.monotonic()
         if wait > 0:
             time.sleep(wait)
-        phase = 2 * np.pi * k / (rate * 4.0)  # one turn every 4 s
-        T = T0.copy()
-        T[:3, 3] += 0.05 * np.array([np.cos(phase) - 1.0, np.sin(phase), 0.0])
+        T = circle(T0, k / rate)
         client.publish_state(q_home)
         msg = pose_msg(T, client.node.get_clock().now().to_msg())
         t = time.monotonic()
@@ -201,7 +134,8 @@ def stream_bench(client, robot, seconds, rate):
             next_report += 5.0
     time.sleep(1.5)  # the last trajectories and a stats message
     with client.lock:
-        trajectories = list(client.trajectories)
+        trajectories = [(t, np.array(msg.points[-1].positions))
+                        for t, msg in client.trajectories]
         stats = dict(client.stats)
     # Match every trajectory to the target its last point reaches.
     sent_t = np.array([s[0] for s in sent])
@@ -222,34 +156,21 @@ def stream_bench(client, robot, seconds, rate):
     return {"targets_sent": count, "rate_hz": rate, "seconds": seconds,
             "trajectories_received": len(trajectories), "unmatched": unmatched,
             "distinct_targets_followed": len(set(lag_index)),
-            "lag": percentiles(lags),
+            "lag": percentiles(lags, "ms"),
             "lag_median_by_third_ms": [float(np.median(x)) for x in thirds if len(x)],
             "node_stats": stats}
-
-
-def stop_node(proc):
-    """SIGINT the node's subprocess (it shuts down cleanly on it); kill it after 10 s."""
-    proc.send_signal(2)
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
 
 
 def run_robot(name, args, domain):
     config = name if name.endswith(".yaml") else os.path.join(ROOT, "config", f"{name}.yaml")
     robot = load_robot(config)
     robot.fk(robot.mid)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    log = open(os.path.join(args.out, f"node-{robot.name}.log"), "w")
-    proc = subprocess.Popen([sys.executable, "-m", "ros2_residual_ik.ros.node", "--ros-args",
-                             "--params-file", config, "--log-level", "residual_ik:=warn"],
-                            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
-    client = Client(domain, robot)
-    client.start()
+    node = NodeProcess(domain, config, log=os.path.join(args.out, f"node-{robot.name}.log"),
+                       log_level="warn")
+    client = Client(domain, robot).start()
     try:
         if not client.cli.wait_for_service(timeout_sec=120.0):
-            raise RuntimeError(f"node for {name} did not come up; see {log.name}")
+            raise RuntimeError(f"node for {name} did not come up; see {node.log_path}")
         rng = np.random.default_rng(args.seed)
         progress(f"{robot.name}: warm-up ({args.warmup} calls)")
         service_bench(client, robot, args.warmup, rng, "near")
@@ -266,8 +187,7 @@ def run_robot(name, args, domain):
         return out
     finally:
         client.close()
-        stop_node(proc)
-        log.close()
+        node.stop(timeout=10.0)
 
 
 def markdown(report):
@@ -319,26 +239,16 @@ def main(argv=None):
     ap.add_argument("--stream-seconds", type=float, default=30.0)
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--seed", type=int, default=7)
-    ap.add_argument("--out", default=os.path.join(ROOT, "bench", "results"))
+    ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     base_domain = 20 + os.getpid() % 150
-    report = {"date": datetime.datetime.now().isoformat(timespec="seconds"),
-              "command": " ".join(["bench/node_bench.py"] + (argv or sys.argv[1:])),
-              "machine": f"{platform.platform()}, {os.cpu_count()} CPUs, Python "
-                         f"{platform.python_version()}",
-              "settings": vars(args), "robots": [],
-              "load_start": " ".join(f"{x:.2f}" for x in os.getloadavg())}
+    report = dict(report_header("node_bench.py", argv, vars(args)), robots=[])
     for k, name in enumerate(n for n in args.robots.split(",") if n):
         report["robots"].append(run_robot(name, args, base_domain + k))
-    report["load_end"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    base = os.path.join(args.out, f"node_bench-{stamp}")
-    with open(base + ".json", "w") as f:
-        json.dump(report, f, indent=1)
+    report["load_end"] = load_average()
     text = markdown(report)
-    with open(base + ".md", "w") as f:
-        f.write(text)
+    base = write_report(args.out, "node_bench", report, text, indent=1)
     print(text)
     progress(f"wrote {base}.json and {base}.md")
     return 0

@@ -26,8 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ik_bench import resolve_robot, sample_problems  # noqa: E402
+ROOT = str(Path(__file__).resolve().parent.parent)
+if ROOT not in sys.path:  # run as a script: bench.* from the checkout
+    sys.path.append(ROOT)
+from bench.ik_bench import resolve_robot, sample_problems  # noqa: E402
 
 from ros2_residual_ik import Solver  # noqa: E402
 

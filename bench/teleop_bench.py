@@ -23,69 +23,29 @@ Then the service round trip (SolveIK with a trajectory) beside the transport bas
 Results: bench/results/teleop_bench-<time>.json, .md and .png (gitignored).
 """
 import argparse
-import datetime
-import json
 import multiprocessing
 import os
-import platform
-import subprocess
 import sys
 import threading
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.pop("ROS_LOCALHOST_ONLY", None)
+if __package__ in (None, ""):          # run as a script: the repository root first
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
-import rclpy  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from rcl_interfaces.srv import GetParameters  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from bench.common import (RESULTS, circle, circle_points, home, joint_range,  # noqa: E402
+                          load_average, local_dds, percentiles, report_header, write_report)
+from bench.common import progress as _progress  # noqa: E402
+from bench.harness import BenchClient, NodeProcess, pose_stamped  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
 from ros2_residual_ik.config import find_robot_config  # noqa: E402
-from ros2_residual_ik.ros.conversions import pose_stamped_from_matrix  # noqa: E402
-from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController  # noqa: E402
-from ros2_residual_ik_interfaces.srv import SolveIK  # noqa: E402
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from node_bench import stop_node  # noqa: E402  (bench/ is a tool folder, not a package)
-
-RADIUS, TURN_HZ = 0.05, 0.25
+local_dds()
 
 
 def progress(text):
-    print(f"[teleop_bench {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
-
-
-def percentiles(values):
-    a = np.asarray(values, dtype=float)
-    return {"n": int(a.size), "median": float(np.median(a)), "p99": float(np.percentile(a, 99)),
-            "max": float(np.max(a))} if a.size else {}
-
-
-def home(robot):
-    """A pose away from singularities: 30 % of the way from the middle to the upper limits."""
-    q = robot.mid + 0.3 * (np.where(robot.limited, robot.upper, np.pi) - robot.mid)
-    return np.clip(q, robot.lower, robot.upper)
-
-
-def circle(T0, t):
-    T = T0.copy()
-    phase = 2 * np.pi * TURN_HZ * t
-    T[:3, 3] += RADIUS * np.array([np.cos(phase) - 1.0, np.sin(phase), 0.0])
-    return T
-
-
-def circle_points(T0, t):
-    """The circle's positions at the times ``t`` (array), as ``circle`` gives them."""
-    phase = 2 * np.pi * TURN_HZ * np.asarray(t)
-    return T0[:3, 3] + RADIUS * np.stack([np.cos(phase) - 1.0, np.sin(phase),
-                                          np.zeros_like(phase)], axis=1)
+    _progress("teleop_bench", text)
 
 
 def burn(stop):
@@ -93,22 +53,17 @@ def burn(stop):
         pass
 
 
-class Bench:
+class Bench(BenchClient):
     def __init__(self, domain, robot):
+        from rcl_interfaces.srv import GetParameters
+        from trajectory_msgs.msg import JointTrajectory
+        super().__init__(domain, "teleop_bench")
         self.robot = robot
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, domain_id=domain)
-        self.node = rclpy.create_node("teleop_bench", context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.cli = self.node.create_client(SolveIK, "solve_ik")
         self.param_cli = self.node.create_client(GetParameters, "residual_ik/get_parameters")
-        self.target_pub = self.node.create_publisher(PoseStamped, "target_pose", 10)
-        self.lock = threading.Lock()
         self.points = []
         self.node.create_subscription(JointTrajectory, "joint_trajectory",
                                       self._on_trajectory, 100)
-        threading.Thread(target=self.executor.spin, daemon=True).start()
+        self.start()
 
     def _on_trajectory(self, msg):
         with self.lock:
@@ -117,20 +72,11 @@ class Bench:
     def now(self):
         return self.node.get_clock().now().nanoseconds
 
-    def call(self, client, request, timeout=10.0):
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        done.wait(timeout)
-        return future.result()
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
-
 
 def start_controller(bench, robot_file, q0, from_desired, seconds):
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
     controller = MockJointTrajectoryController(context=bench.ctx, parameter_overrides=[
         Parameter("robot_file", value=robot_file),
         Parameter("initial_positions", value=[float(x) for x in q0]),
@@ -157,7 +103,7 @@ def stream(bench, robot, controller, rate, seconds):
         t = k / rate
         T = circle(T0, t)
         stamp = bench.now()
-        msg = pose_stamped_from_matrix(T, "", bench.node.get_clock().now().to_msg())
+        msg = pose_stamped(T, "", bench.node.get_clock().now().to_msg())
         bench.target_pub.publish(msg)
         sent.append((stamp, T[:3, 3].copy()))
     time.sleep(1.0)
@@ -201,7 +147,7 @@ def analyse(robot, T0, sent, history, points):
         "max_jerk_ratio": float(np.max(jerk[steady_j] / robot.max_jerk)),
         "stop_and_go_ticks": int(np.sum(speed < 0.2 * med_speed)),
         "tip_speed_median_m_s": med_speed,
-        "tracking_mm": {k: v * 1e3 if k != "n" else v for k, v in percentiles(err).items()},
+        "tracking_mm": percentiles(err * 1e3),
         "lag_ms": float(lags[int(np.argmin(med))] * 1e3),
         "points_per_message": percentiles(points),
         "messages": len(points),
@@ -213,25 +159,25 @@ def analyse(robot, T0, sent, history, points):
 def service_round_trips(bench, robot, calls, rng):
     """SolveIK calls with publish_trajectory (near targets, as in tracking) interleaved
     with get_parameters calls to the same node."""
-    lo = np.where(robot.limited, robot.lower, -np.pi)
-    hi = np.where(robot.limited, robot.upper, np.pi)
+    from rcl_interfaces.srv import GetParameters
+    lo, hi = joint_range(robot)
     q0 = home(robot)
     solve, base = [], []
     get = GetParameters.Request(names=["solver.tolerance"])
     for k in range(calls):
         q = np.clip(q0 + rng.uniform(-0.05, 0.05, robot.n), lo, hi)
-        req = SolveIK.Request()
-        req.target = pose_stamped_from_matrix(robot.fk(q))
+        req = bench.SolveIK.Request()
+        req.target = pose_stamped(robot.fk(q))
         req.seed.name = robot.joint_names
         req.seed.position = [float(v) for v in q0]
         req.publish_trajectory = True
         t = time.perf_counter()
-        res = bench.call(bench.cli, req)
+        res = bench.call(req)
         solve.append((time.perf_counter() - t) * 1e3)
         if res is None or not res.success:
             progress(f"  call {k}: {res.message if res else 'no answer'}")
         t = time.perf_counter()
-        bench.call(bench.param_cli, get)
+        bench.call(get, client=bench.param_cli)
         base.append((time.perf_counter() - t) * 1e3)
     return {"solve_ik_with_trajectory_ms": percentiles(solve),
             "get_parameters_ms": percentiles(base)}
@@ -240,18 +186,15 @@ def service_round_trips(bench, robot, calls, rng):
 def run_robot(name, args, domain):
     config = str(find_robot_config(name))
     robot = load_robot(config)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    log = open(os.path.join(args.out, f"teleop-node-{robot.name}.log"), "w")
     overrides = [a for kv in args.param for a in ("-p", kv)]
-    proc = subprocess.Popen([sys.executable, "-m", "ros2_residual_ik.ros.node", "--ros-args",
-                             "--params-file", config, *overrides,
-                             "--log-level", "residual_ik:=error"],
-                            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
+    node = NodeProcess(domain, config, overrides,
+                       log=os.path.join(args.out, f"teleop-node-{robot.name}.log"),
+                       log_level="error")
     bench = Bench(domain, robot)
     out = {"robot": robot.name, "runs": []}
     try:
         if not bench.cli.wait_for_service(timeout_sec=180.0):
-            raise RuntimeError(f"the node for {name} did not come up; see {log.name}")
+            raise RuntimeError(f"the node for {name} did not come up; see {node.log_path}")
         for rate in args.rates:
             for from_desired in (False, True):
                 mode = "desired" if from_desired else "measured"
@@ -280,8 +223,7 @@ def run_robot(name, args, domain):
         return out
     finally:
         bench.close()
-        stop_node(proc)
-        log.close()
+        node.stop(timeout=10.0)
 
 
 def markdown(report):
@@ -354,7 +296,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
                     help="a node parameter to override, e.g. trajectory.replan_lead:=0.03")
-    ap.add_argument("--out", default=os.path.join(ROOT, "bench", "results"))
+    ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     args.rates = [float(x) for x in args.rates.split(",")]
     os.makedirs(args.out, exist_ok=True)
@@ -363,25 +305,16 @@ def main(argv=None):
                for _ in range(args.load)]
     for b in burners:
         b.start()
-    report = {"date": datetime.datetime.now().isoformat(timespec="seconds"),
-              "command": " ".join(["bench/teleop_bench.py"] + (argv or sys.argv[1:])),
-              "machine": f"{platform.platform()}, {os.cpu_count()} CPUs",
-              "settings": {k: v for k, v in vars(args).items()},
-              "load_start": " ".join(f"{x:.2f}" for x in os.getloadavg()), "robots": []}
+    report = dict(report_header("teleop_bench.py", argv, dict(vars(args))), robots=[])
     try:
         base = 40 + os.getpid() % 150
         for k, name in enumerate(n for n in args.robots.split(",") if n):
             report["robots"].append(run_robot(name, args, base + k))
     finally:
         stop.set()
-    report["load_end"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    path = os.path.join(args.out, f"teleop_bench-{stamp}")
-    with open(path + ".json", "w") as f:
-        json.dump(report, f)
+    report["load_end"] = load_average()
     text = markdown(report)
-    with open(path + ".md", "w") as f:
-        f.write(text)
+    path = write_report(args.out, "teleop_bench", report, text)
     plot(report, path + ".png")
     print(text)
     return 0

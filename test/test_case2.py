@@ -527,12 +527,7 @@ def test_kernel_cache_guard_drops_caches_of_changed_sources(tmp_path):
 def test_case2_bench_compares_only_targets_both_solved(robots):
     """The per-target comparison of the benchmark counts a target only when both answers
     passed the oracle, and splits lower / equal / higher correctly."""
-    import os
-    import sys
-
-    from conftest import ROOT
-    sys.path.insert(0, os.path.join(ROOT, "bench"))
-    import case2_bench
+    from bench import case2_bench
 
     def rec(value, ok=True, t=0.001):
         return {"q": np.array([value]), "ok": ok, "time": t}

@@ -6,13 +6,12 @@ arrays, repeated and unknown names.
 2. The node's request handling in-process (``ResidualIKNode._serve``, no DDS): every
    answer's code is documented and allowed for its input, a SUCCESS reaches the request's
    own pose by the independent FK check, nothing is outside the limits
-   (``bench/robustness.answer_problems``, the benchmark's own rules).
+   (``ros2_residual_ik.ros.answer_contract``, the rules the robustness bench holds it to).
 3. A real-DDS smoke run of the same property, with garbage on joint_states and
    target_pose meanwhile; every published trajectory is checked point by point.
 """
 import math
 import os
-import sys
 import threading
 import time
 
@@ -37,26 +36,27 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-sys.path.insert(0, os.path.join(ROOT, "bench"))
-import robustness as rules  # noqa: E402  (bench/ is a tool folder, not a package)
+from bench.adversarial import SPECIAL_FLOATS, quaternion  # noqa: E402
+from bench.harness import TABLE  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
 from ros2_residual_ik.errors import InvalidSeedError, InvalidTargetError  # noqa: E402
 from ros2_residual_ik.oracle import pose_matrix  # noqa: E402
 from ros2_residual_ik.ros.conversions import (joint_state_size_error,  # noqa: E402
                                               matrix_from_pose, seed_from_joint_state)
+from ros2_residual_ik.ros import answer_contract as rules  # noqa: E402
 from ros2_residual_ik.ros.node import JointStateCache, ResidualIKNode  # noqa: E402
 
 SolveIK = srv.SolveIK
 CONFIG = os.path.join(ROOT, "config", "panda.yaml")
 ROBOT = load_robot(CONFIG)
 NAMES = ROBOT.joint_names
-FRAMES = rules.frames_for(ROBOT, ["table"], rules.TABLE)
+FRAMES = rules.frames_for(ROBOT, ["table"], TABLE)
 FRAME_OVERRIDES = [Parameter("fixed_frames.names", value=["table"]),
-                   Parameter("fixed_frames.poses", value=rules.TABLE)]
+                   Parameter("fixed_frames.poses", value=TABLE)]
 
 # -- strategies ----------------------------------------------------------------------------
 
-special = st.sampled_from(rules.SPECIAL_FLOATS)
+special = st.sampled_from(SPECIAL_FLOATS)
 any_float = st.one_of(special, st.floats(allow_nan=True, allow_infinity=True),
                       st.floats(-3.0, 3.0))
 names = st.one_of(st.sampled_from(NAMES), st.sampled_from(["gripper_joint", "", "  "]),
@@ -95,7 +95,7 @@ def poses(draw, T=None):
     from 1e-300 to 1e154, sometimes with fields replaced by fuzzed floats."""
     if T is None:
         T = ROBOT.fk(draw(joint_vectors()))
-    quat = rules._quaternion(T) * draw(st.sampled_from([1.0, -1.0, 2.0, 1e-300, 1e154,
+    quat = quaternion(T) * draw(st.sampled_from([1.0, -1.0, 2.0, 1e-300, 1e154,
                                                         5e-310]))
     values = list(T[:3, 3]) + list(quat)
     if draw(st.integers(0, 3)) == 0:
@@ -292,7 +292,7 @@ class Garbage:
             bad = JointState()
             k = int(rng.integers(0, 4))
             bad.name = [NAMES[0], "gripper", NAMES[0]][:k] if k < 3 else ["j"] * 3000
-            bad.position = [float(rng.choice(rules.SPECIAL_FLOATS)) for _ in range(
+            bad.position = [float(rng.choice(SPECIAL_FLOATS)) for _ in range(
                 len(bad.name) if rng.random() < 0.7 else 2)]
             self.js.publish(bad)
             target = PoseStamped()
@@ -300,9 +300,9 @@ class Garbage:
             q = ROBOT.random_q(rng)
             T = ROBOT.fk(q)
             target.pose.position.x, target.pose.position.y, target.pose.position.z = (
-                float(v) if rng.random() < 0.8 else float(rng.choice(rules.SPECIAL_FLOATS))
+                float(v) if rng.random() < 0.8 else float(rng.choice(SPECIAL_FLOATS))
                 for v in T[:3, 3])
-            quat = rules._quaternion(T) * float(rng.choice([1.0, 1e154, 0.0, 1e-300]))
+            quat = quaternion(T) * float(rng.choice([1.0, 1e154, 0.0, 1e-300]))
             o = target.pose.orientation
             o.x, o.y, o.z, o.w = (float(v) for v in quat)
             self.target.publish(target)
@@ -369,7 +369,7 @@ def test_dds_smoke_fuzzed_requests_with_garbage_on_the_topics(context):
         req.target.pose.position.x, req.target.pose.position.y, req.target.pose.position.z = \
             (float(v) for v in T[:3, 3])
         o = req.target.pose.orientation
-        o.x, o.y, o.z, o.w = (float(v) for v in rules._quaternion(T))
+        o.x, o.y, o.z, o.w = (float(v) for v in quaternion(T))
         req.seed.position = [float(v) for v in ROBOT.mid]
         done = threading.Event()
         future = cli.call_async(req)
@@ -395,7 +395,7 @@ def test_the_rules_flag_a_false_success_a_wrong_code_and_a_bad_point():
     req.target.pose = Pose()
     p, o = req.target.pose.position, req.target.pose.orientation
     p.x, p.y, p.z = (float(v) for v in T[:3, 3])
-    o.x, o.y, o.z, o.w = (float(v) for v in rules._quaternion(T))
+    o.x, o.y, o.z, o.w = (float(v) for v in quaternion(T))
     req.seed.position = [float(v) for v in ROBOT.mid]
     good = SolveIK.Response(success=True, error_code=SolveIK.Response.SUCCESS)
     good.solution.name = NAMES

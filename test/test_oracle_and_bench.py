@@ -1,21 +1,16 @@
 """The benchmark's own metrics: the independent FK check and limit-violation counting,
 and a tiny run that writes the JSON. No timing is asserted."""
 import json
-import os
-import sys
 
 import numpy as np
 import pytest
 
-from conftest import ROOT
-
-sys.path.insert(0, os.path.join(ROOT, "bench"))
-import ik_bench as benchmark  # noqa: E402  (bench/ is a tool folder, not a package)
-from ros2_residual_ik import load_robot  # noqa: E402
-from ros2_residual_ik.config import find_robot_config  # noqa: E402
-from ros2_residual_ik.oracle import check_solution, limit_violation, pose_errors  # noqa: E402
-from ros2_residual_ik.transforms import matrix_to_quaternion as rotation_to_quaternion  # noqa: E402
-from ros2_residual_ik.robot import joint_transform  # noqa: E402
+from bench import ik_bench as benchmark
+from ros2_residual_ik import load_robot
+from ros2_residual_ik.config import find_robot_config
+from ros2_residual_ik.oracle import check_solution, limit_violation, pose_errors
+from ros2_residual_ik.transforms import matrix_to_quaternion as rotation_to_quaternion
+from ros2_residual_ik.robot import joint_transform
 
 
 @pytest.fixture(scope="module")

@@ -6,17 +6,15 @@ walked too. The FK they are checked against is computed here from the XML, joint
 with scipy rotations: it shares no code with ``urdf.py``."""
 import os
 import re
-import sys
 import warnings
 import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-from conftest import ROOT, assert_solution
+from conftest import assert_solution
 from scipy.spatial.transform import Rotation
 
-sys.path.insert(0, os.path.join(ROOT, "bench"))
-from real_urdfs import (  # noqa: E402
+from bench.real_urdfs import (  # noqa: E402
     ARMS,
     NOT_ARMS,
     PACKAGES,

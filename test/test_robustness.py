@@ -28,12 +28,11 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
-sys.path.insert(0, os.path.join(ROOT, "bench"))
-import robustness as rules  # noqa: E402
 import ros2_residual_ik.ros.node as node_module  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
 from ros2_residual_ik.config import read_parameter_file, robot_from_parameters  # noqa: E402
 from ros2_residual_ik.oracle import pose_matrix  # noqa: E402
+from ros2_residual_ik.ros import answer_contract as rules  # noqa: E402
 from ros2_residual_ik_interfaces.srv import SolveIK  # noqa: E402
 
 C = SolveIK.Response
