@@ -66,6 +66,14 @@ def assert_within_limits(robot, q):
 
 
 @pytest.fixture(scope="session", autouse=True)
+def dds_domain():
+    """The session's DDS domain, with discovery on this machine only: set once, before any
+    test makes an rclpy context (session fixtures come first)."""
+    from support.dds import isolate
+    return isolate()
+
+
+@pytest.fixture(scope="session", autouse=True)
 def compiled_kernels():
     """Compile (or load) the numba kernels once, before any test: every solver option is a
     runtime flag of the same compiled functions, so this one warm-up covers all of them,
@@ -105,3 +113,9 @@ def ros_context():
     rclpy.init(context=ctx)
     yield ctx
     rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture(scope="module")
+def context(ros_context):
+    """The rclpy context the node tests' fixtures take (``ros_context`` by that name)."""
+    return ros_context

@@ -6,13 +6,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from ros2_residual_ik.frames import (DisconnectedFramesError, ExtrapolationError,
                                      FrameBuffer, FrameTransformError, UnknownFrameError)
-
-
-def reference(xyz, quat):
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(quat).as_matrix()
-    T[:3, 3] = xyz
-    return T
+from ros2_residual_ik.oracle import pose_matrix as reference   # scipy's Rotation
 
 
 RNG = np.random.default_rng(3)

@@ -22,10 +22,6 @@ from hypothesis import strategies as st
 
 from conftest import ROOT
 
-os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 200))
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.pop("ROS_LOCALHOST_ONLY", None)
-
 rclpy = pytest.importorskip("rclpy")
 srv = pytest.importorskip("ros2_residual_ik_interfaces.srv",
                           reason="interface package not built (scripts/setup_env.sh)")
@@ -44,6 +40,7 @@ from ros2_residual_ik.oracle import pose_matrix  # noqa: E402
 from ros2_residual_ik.ros.conversions import (joint_state_size_error,  # noqa: E402
                                               matrix_from_pose, seed_from_joint_state)
 from ros2_residual_ik.ros import answer_contract as rules  # noqa: E402
+from ros2_residual_ik.ros import codes as C  # noqa: E402
 from ros2_residual_ik.ros.node import JointStateCache, ResidualIKNode  # noqa: E402
 
 SolveIK = srv.SolveIK
@@ -223,11 +220,6 @@ def test_joint_state_cache_never_takes_a_non_finite_position(messages):
 # -- 2. the node's request handling, in-process ---------------------------------------------
 
 @pytest.fixture(scope="module")
-def context(ros_context):
-    return ros_context
-
-
-@pytest.fixture(scope="module")
 def node(context):
     n = ResidualIKNode(context=context, cli_args=["--ros-args", "--params-file", CONFIG],
                        parameter_overrides=FRAME_OVERRIDES)
@@ -264,7 +256,6 @@ def test_the_fuzzed_requests_reach_every_code(node):
         fresh_state(node)
         seen.add(node._serve(request, SolveIK.Response()).error_code)
     run()
-    C = SolveIK.Response
     assert {C.SUCCESS, C.INVALID_GOAL_CONSTRAINTS, C.FRAME_TRANSFORM_FAILURE,
             C.INVALID_ROBOT_STATE} <= seen, seen
     assert C.FAILURE not in seen
@@ -397,17 +388,18 @@ def test_the_rules_flag_a_false_success_a_wrong_code_and_a_bad_point():
     p.x, p.y, p.z = (float(v) for v in T[:3, 3])
     o.x, o.y, o.z, o.w = (float(v) for v in quaternion(T))
     req.seed.position = [float(v) for v in ROBOT.mid]
-    good = SolveIK.Response(success=True, error_code=SolveIK.Response.SUCCESS)
+    good = SolveIK.Response(success=True, error_code=C.SUCCESS)
     good.solution.name = NAMES
     good.solution.position = [float(v) for v in q]
     assert rules.answer_problems(ctx, req, good)[0] == []
-    wrong = SolveIK.Response(success=True, error_code=SolveIK.Response.SUCCESS)
+    wrong = SolveIK.Response(success=True, error_code=C.SUCCESS)
     wrong.solution.name = NAMES
     wrong.solution.position = [float(v) for v in q + 1e-3]
     assert any("FALSE SUCCESS" in x for x in rules.answer_problems(ctx, req, wrong)[0])
-    refused = SolveIK.Response(success=False, error_code=SolveIK.Response.FRAME_TRANSFORM_FAILURE)
+    refused = SolveIK.Response(success=False, error_code=C.FRAME_TRANSFORM_FAILURE)
     assert any("not allowed" in x for x in rules.answer_problems(ctx, req, refused)[0])
-    odd = SolveIK.Response(success=False, error_code=-99)
+    odd = SolveIK.Response(success=False, error_code=-99)      # no code of SolveIK.srv
+    assert -99 not in C.CODE_NAMES
     assert any("undocumented" in x for x in rules.answer_problems(ctx, req, odd)[0])
     msg = JointTrajectory()
     msg.joint_names = NAMES

@@ -8,27 +8,17 @@ import os
 import numpy as np
 import pytest
 
-from conftest import ROOT, rest_to_rest_time, ros_import
+from conftest import ROOT, rest_to_rest_time
+from support.node import (C, CONFIG, Q_HOME, Harness, assert_good_solution,
+                          check_controller_rules, goal, request_for, wait_for)
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
 
-rclpy = ros_import("rclpy")
-ros_import("ros2_residual_ik_interfaces.srv",
-           reason="interface package not built (scripts/setup_env.sh)")
-
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-
-from ros2_residual_ik import load_robot  # noqa: E402
-from ros2_residual_ik.config import read_parameter_file  # noqa: E402
-from test_node import (C, CONFIG, Q_HOME, Harness, assert_good_solution,  # noqa: E402
-                       check_controller_rules, goal, request_for, wait_for)
+from ros2_residual_ik import load_robot
+from ros2_residual_ik.config import read_parameter_file
 
 URDF_CONFIG = os.path.join(ROOT, "config", "ur5_urdf.yaml")
-
-
-@pytest.fixture(scope="module")
-def context(ros_context):
-    return ros_context
 
 
 def overrides(path, drop=(), **extra):

@@ -4,8 +4,7 @@ re-published in flight, parameter updates racing solves, simulated time, SIGTERM
 a solve). Waits are on conditions; no count is read after a fixed sleep.
 """
 import os
-import subprocess
-import sys
+import signal
 import threading
 import time
 
@@ -13,30 +12,22 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
+from support.node import (C, CONFIG, Q_HOME, TABLE, Harness, SolveIK, assert_good_solution,
+                          goal, pose_errors, pose_msg, rclpy, request_for, wait_for)
+from builtin_interfaces.msg import Time
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
-rclpy = pytest.importorskip("rclpy")
-pytest.importorskip("ros2_residual_ik_interfaces.srv",
-                    reason="interface package not built (scripts/setup_env.sh)")
+import ros2_residual_ik.ros.node as node_module
+from bench.harness import NodeProcess
+from ros2_residual_ik import load_robot
+from ros2_residual_ik.config import read_parameter_file, robot_from_parameters
+from ros2_residual_ik.oracle import pose_matrix
+from ros2_residual_ik.ros import answer_contract as rules
 
-import test_node  # noqa: E402  (sets the DDS domain of this session)
-from test_node import (CONFIG, Q_HOME, Harness, assert_good_solution, goal,  # noqa: E402
-                       pose_msg, request_for, wait_for)
-from builtin_interfaces.msg import Time  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-
-import ros2_residual_ik.ros.node as node_module  # noqa: E402
-from ros2_residual_ik import load_robot  # noqa: E402
-from ros2_residual_ik.config import read_parameter_file, robot_from_parameters  # noqa: E402
-from ros2_residual_ik.oracle import pose_matrix  # noqa: E402
-from ros2_residual_ik.ros import answer_contract as rules  # noqa: E402
-from ros2_residual_ik_interfaces.srv import SolveIK  # noqa: E402
-
-C = SolveIK.Response
-TABLE = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
 FILE_PARAMETERS = read_parameter_file(CONFIG)
 
 
@@ -45,11 +36,6 @@ def overrides(**extra):
     values = dict(FILE_PARAMETERS)
     values.update({k.replace("__", "."): v for k, v in extra.items()})
     return [Parameter(k, value=v) for k, v in values.items()]
-
-
-@pytest.fixture(scope="module")
-def context(ros_context):
-    return ros_context
 
 
 @pytest.fixture(scope="module")
@@ -388,7 +374,7 @@ def test_teleop_stops_at_the_stale_timeout_and_resumes(ik, capfd):
         send(targets[2])
         assert wait_for(lambda: ik.node.stats()["targets_solved"] == stats["targets_solved"] + 2)
         last = ik.trajectories[-1][1]
-        dp, dr = test_node.pose_errors(robot, np.array(last.points[-1].positions), targets[2])
+        dp, dr = pose_errors(robot, np.array(last.points[-1].positions), targets[2])
         assert dp < 1e-4 and dr < 1e-4
     finally:
         states.close()
@@ -580,14 +566,11 @@ def test_simulated_time_drives_stamps_staleness_and_target_age(context):
         h.close()
 
 
-def test_sigterm_during_a_solve_answers_it_and_exits_cleanly():
+def test_sigterm_during_a_solve_answers_it_and_exits_cleanly(dds_domain):
     """SIGTERM while a 6 s solve runs: that request is answered, one queued behind it is
     answered busy, and the node exits with code 0 and no traceback."""
-    domain = (int(os.environ["ROS_DOMAIN_ID"]) + 2) % 230
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    proc = subprocess.Popen([sys.executable, "-m", "ros2_residual_ik.ros.node", "--ros-args",
-                             "--params-file", CONFIG], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    domain = (dds_domain + 2) % 230
+    proc = NodeProcess(domain, CONFIG)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     client = rclpy.create_node("sigterm_client", context=ctx)
@@ -610,17 +593,17 @@ def test_sigterm_during_a_solve_answers_it_and_exits_cleanly():
         queued = cli.call_async(request_for(goal(robot), seed=Q_HOME))
         assert wait_for(lambda: stats.get("service_calls", 0) >= 2, 30.0)
         assert not long_call.done()
-        proc.send_signal(15)
+        proc.send_signal(signal.SIGTERM)
         assert wait_for(lambda: long_call.done() and queued.done(), 30.0)
         assert long_call.result().error_code == C.NO_IK_SOLUTION
         assert queued.result().error_code in (C.TIMED_OUT, C.SUCCESS)
-        out, _ = proc.communicate(timeout=30)
+        code = proc.wait(timeout=30.0)
     finally:
         executor.shutdown()
         client.destroy_node()
         rclpy.try_shutdown(context=ctx)
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == 0, out
+        if proc.alive():
+            proc.stop(signal.SIGKILL)
+    out = proc.output
+    assert code == 0, out
     assert "Traceback" not in out and "stopping" in out

@@ -8,11 +8,9 @@ import numpy as np
 import pytest
 import yaml
 
-import test_node  # noqa: F401  (sets the DDS domain and loopback range first)
-from test_node import (CONFIG, Q_HOME, Harness, assert_good_solution, check_controller_rules,
-                       goal, request_for, wait_for)
+from support.node import (C, CONFIG, Q_HOME, Harness, SolveIK, assert_good_solution,
+                          check_controller_rules, goal, rclpy, request_for, wait_for)
 
-rclpy = pytest.importorskip("rclpy")
 tf2_msgs = pytest.importorskip("tf2_msgs.msg", reason="tf2_msgs not built "
                                "(scripts/setup_env.sh)")
 
@@ -28,25 +26,17 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from ros2_residual_ik import load_robot  # noqa: E402
 from ros2_residual_ik.oracle import pose_errors  # noqa: E402
+from ros2_residual_ik.oracle import pose_matrix as matrix  # noqa: E402
 from ros2_residual_ik.ros.conversions import pose_stamped_from_matrix  # noqa: E402
 from ros2_residual_ik.ros.node import ResidualIKNode  # noqa: E402
 from ros2_residual_ik.ros.tf import TF_QOS  # noqa: E402
-from ros2_residual_ik_interfaces.srv import SolveIK  # noqa: E402
 
 TFMessage = tf2_msgs.TFMessage
-C = SolveIK.Response
 PANDA = CONFIG.replace("seed_7dof", "panda")
 # tf2_ros's StaticTransformBroadcaster and TransformBroadcaster profiles
 STATIC_BROADCASTER_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                     reliability=ReliabilityPolicy.RELIABLE)
 JAZZY_TFMESSAGE_HASH = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
-
-
-def matrix(xyz, quat):
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(quat).as_matrix()
-    T[:3, 3] = xyz
-    return T
 
 
 def transform_msg(parent, child, T, stamp):
@@ -102,11 +92,6 @@ class Broadcasters:
         self.stop.set()
         self.thread.join(2.0)
         self.node.destroy_node()
-
-
-@pytest.fixture(scope="module")
-def context(ros_context):
-    return ros_context
 
 
 @pytest.fixture(scope="module")
