@@ -38,12 +38,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = str(Path(__file__).resolve().parent.parent)
-try:
-    import ros2_residual_ik  # noqa: F401
-except ImportError:  # run from a checkout without the package installed
-    sys.path.insert(0, ROOT)
-if ROOT not in sys.path:  # run as a script: bench.* from the checkout
-    sys.path.append(ROOT)
+if ROOT not in sys.path:  # run as a script: bench.* from the checkout (ik_bench finds the
+    sys.path.append(ROOT)  # package)
 from bench.common import percentiles  # noqa: E402
 from bench.ik_bench import (_git_state, _loadavg, _version, fk_agreement,  # noqa: E402
                             sample_problems)

@@ -33,8 +33,7 @@ import numpy as np  # noqa: E402
 from bench.common import (RESULTS, ROOT, circle, home, joint_range, load_average,  # noqa: E402
                           local_dds, percentiles, report_header, write_report)
 from bench.common import progress as _progress  # noqa: E402
-from bench.harness import BenchClient, NodeProcess, joint_state  # noqa: E402
-from bench.harness import pose_stamped as pose_msg  # noqa: E402
+from bench.harness import BenchClient, NodeProcess, joint_state, pose_stamped  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
 
 local_dds()
@@ -63,7 +62,7 @@ def service_bench(client, robot, calls, rng, label):
     for k in range(calls):
         q = rng.uniform(lo, hi)
         req = client.SolveIK.Request()
-        req.target = pose_msg(robot.fk(q))
+        req.target = pose_stamped(robot.fk(q))
         if label == "near":
             seed = np.clip(q + rng.uniform(-0.1, 0.1, robot.n), lo, hi)
         else:
@@ -122,7 +121,7 @@ def stream_bench(client, robot, seconds, rate):
             time.sleep(wait)
         T = circle(T0, k / rate)
         client.publish_state(q_home)
-        msg = pose_msg(T, client.node.get_clock().now().to_msg())
+        msg = pose_stamped(T, stamp=client.node.get_clock().now().to_msg())
         t = time.monotonic()
         client.target_pub.publish(msg)
         sent.append((t, T[:3, 3].copy()))

@@ -9,8 +9,8 @@ from scipy.optimize import LinearConstraint, minimize, minimize_scalar
 from scipy.spatial.transform import Rotation
 
 from ros2_residual_ik import InvalidOptionError, solve
-from ros2_residual_ik.config import robot_from_parameters
 from ros2_residual_ik.objectives import make_objective
+from support.robots import eight_dof
 
 SEVEN_DOF = ["panda", "iiwa14", "seed_7dof"]
 NAMED = ["M1", "M2", "M3", "paper"]
@@ -95,16 +95,13 @@ def _scipy_step(robot, objective, q, J, r, q_start, ridx, aidx, box):
     return (best if np.isfinite(best) else None), f, step
 
 
-@pytest.mark.parametrize("objective", NAMED)
-@pytest.mark.parametrize("name", SEVEN_DOF)
-def test_compiled_case2_step_matches_scipy(robots, name, objective):
-    """Step 2 Case 2 (a)-(e) compiled, against scipy's bounded scalar minimiser plus a
-    dense grid (n - 6 = 1) on random states: the compiled step satisfies eq. 18
-    (J delta = r), stays inside the polytope of eqs. 23-26, and its Z is no higher."""
+def _compare_steps_with_scipy(robot, objective, seed, limit_tol, z_rel):
+    """On 60 random step problems: every compiled Case 2 step satisfies eq. 18 (J delta =
+    r), stays within the limits and its Z is no higher than scipy's (relative ``z_rel``);
+    the number of problems both answered."""
     from ros2_residual_ik import redundancy
-    robot = robots[name]
     Zf = make_objective(objective, robot)
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     compared = 0
     for _ in range(60):
         q, J, r, q_start = _random_step_problem(robot, rng)
@@ -117,10 +114,19 @@ def test_compiled_case2_step_matches_scipy(robots, name, objective):
             continue
         compared += 1
         np.testing.assert_allclose(J @ delta, r, atol=1e-8 * (1 + np.abs(r).max()))
-        assert robot.within_limits(q + delta, tol=1e-9)
+        assert robot.within_limits(q + delta, tol=limit_tol)
         z = Zf(q + delta, q_start)
-        assert z <= ref + 1e-7 * (1.0 + abs(ref)), (z, ref)
-    assert compared >= 20
+        assert z <= ref + z_rel * (1.0 + abs(ref)), (objective, z, ref)
+    return compared
+
+
+@pytest.mark.parametrize("objective", NAMED)
+@pytest.mark.parametrize("name", SEVEN_DOF)
+def test_compiled_case2_step_matches_scipy(robots, name, objective):
+    """Step 2 Case 2 (a)-(e) compiled, against scipy's bounded scalar minimiser plus a
+    dense grid (n - 6 = 1) on random states: the compiled step satisfies eq. 18
+    (J delta = r), stays inside the polytope of eqs. 23-26, and its Z is no higher."""
+    assert _compare_steps_with_scipy(robots[name], objective, 7, 1e-9, 1e-7) >= 20
 
 
 @pytest.mark.parametrize("objective", ["M2", "M3", {"M2": 0.4, "M3": 1.0}, "M1", "paper"])
@@ -128,36 +134,7 @@ def test_compiled_case2_step_matches_scipy_with_two_free_joints(objective):
     """n - 6 = 2: the feasible set of dA is a polygon. Against SLSQP from two starts: the
     compiled answer satisfies eq. 18, is feasible, and its Z is no higher than scipy's by
     more than 1e-6 (relative)."""
-    from ros2_residual_ik import redundancy
-    robot = eight_dof()
-    Zf = make_objective(objective, robot)
-    rng = np.random.default_rng(8)
-    compared = 0
-    for _ in range(60):
-        q, J, r, q_start = _random_step_problem(robot, rng)
-        ok, delta, ridx, aidx = redundancy.case2_correction(
-            robot, J, r, q, q_start, Zf, box=20.0)
-        if not ok:
-            continue
-        ref, _, _ = _scipy_step(robot, objective, q, J, r, q_start, ridx, aidx, 20.0)
-        if ref is None:
-            continue
-        compared += 1
-        np.testing.assert_allclose(J @ delta, r, atol=1e-8 * (1 + np.abs(r).max()))
-        assert robot.within_limits(q + delta, tol=1e-8)
-        z = Zf(q + delta, q_start)
-        assert z <= ref + 1e-6 * (1.0 + abs(ref)), (objective, z, ref)
-    assert compared >= 15
-
-
-def eight_dof():
-    a = [0.0, 0.5, 0.4, 0.3, 0.0, 0.0, 0.0, 0.0]
-    params = {"joint_names": [f"j{i}" for i in range(8)], "dh_a": a,
-              "dh_alpha": [-np.pi / 2, 0, 0, 0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0],
-              "dh_d": [0.3, 0, 0, 0, 0.1, 0, 0.1, 0.1],
-              "lower_limits": [-2.5] * 8, "upper_limits": [2.5] * 8,
-              "max_velocity": [1.0] * 8, "max_acceleration": [2.0] * 8}
-    return robot_from_parameters(params)
+    assert _compare_steps_with_scipy(eight_dof(), objective, 8, 1e-8, 1e-6) >= 15
 
 
 # -- Case 2 solves ----------------------------------------------------------------------

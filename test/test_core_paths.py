@@ -13,23 +13,9 @@ from ros2_residual_ik import (InvalidOptionError, InvalidSeedError, InvalidTarge
 from ros2_residual_ik.config import robot_from_parameters
 from ros2_residual_ik.motion import motion_time
 from ros2_residual_ik.oracle import pose_errors
+from support.geometry import rot_x as Rx, rot_y as Ry, rot_z as Rz
 
 PI = math.pi
-
-
-def Rx(t):
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[1.0, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def Ry(t):
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[c, 0, s], [0, 1.0, 0], [-s, 0, c]])
-
-
-def Rz(t):
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
 
 
 def axis_angle(u, t):

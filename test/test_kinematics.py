@@ -10,26 +10,12 @@ from hypothesis import strategies as st
 from ros2_residual_ik import ConfigError, EmptyChainError, Joint, Robot, load_robot
 from ros2_residual_ik.config import read_parameter_file, robot_from_parameters
 from ros2_residual_ik.robot import xyz_rpy_transform
+from support.geometry import rot_x, rot_y, rot_z
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "config")
 ROBOT_FILES = sorted(glob.glob(os.path.join(CONFIG, "*.yaml")))
 ROBOTS = {os.path.splitext(os.path.basename(p))[0]: load_robot(p) for p in ROBOT_FILES}
 HALF_PI = np.pi / 2
-
-
-def rot_x(t):
-    c, s = np.cos(t), np.sin(t)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def rot_y(t):
-    c, s = np.cos(t), np.sin(t)
-    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-
-
-def rot_z(t):
-    c, s = np.cos(t), np.sin(t)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
 def q_strategy(robot):

@@ -11,6 +11,7 @@ from ros2_residual_ik import (ConfigError, EmptyChainError, InvalidOptionError,
                               load_robot, solve)
 from ros2_residual_ik.config import robot_from_parameters
 from ros2_residual_ik.objectives import make_objective
+from support.robots import eight_dof
 
 
 def targets(robot, count, seed=0):
@@ -171,13 +172,7 @@ def test_case2_objective_ends_lower_than_pseudoinverse(robots, objective):
 def test_case2_on_a_robot_with_two_redundant_joints():
     """n - 6 = 2: the feasible domain of dA is a polygon; the compiled minimiser (Hildreth's
     QP for M3) keeps Z below the generalized inverse's."""
-    a = [0.0, 0.5, 0.4, 0.3, 0.0, 0.0, 0.0, 0.0]
-    params = {"joint_names": [f"j{i}" for i in range(8)], "dh_a": a,
-              "dh_alpha": [-np.pi / 2, 0, 0, 0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0],
-              "dh_d": [0.3, 0, 0, 0, 0.1, 0, 0.1, 0.1],
-              "lower_limits": [-2.5] * 8, "upper_limits": [2.5] * 8,
-              "max_velocity": [1.0] * 8, "max_acceleration": [2.0] * 8}
-    robot = robot_from_parameters(params)
+    robot = eight_dof()
     Z = make_objective("M3", robot)
     q_goal = np.array([0.3, -0.4, 0.5, 0.2, -0.3, 0.4, 0.2, -0.1])
     T = robot.fk(q_goal)
