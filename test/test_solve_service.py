@@ -3,11 +3,8 @@ executor answers a request by calling the service's ``send_response(response, he
 after the callback returns, and ``handle.service_take_request`` takes a waiting request
 (header None when none waits). ``DeferredService`` relies on both to let a worker thread
 answer later; a change in rclpy that breaks either fails here first."""
-import os
 import threading
 import time
-
-import pytest
 
 from conftest import ros_import
 
@@ -18,15 +15,6 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
 
 from ros2_residual_ik.ros.solve_service import DeferredService  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def context():
-    ctx = rclpy.Context()
-    domain = int(os.environ.get("ROS_DOMAIN_ID", 10 + os.getpid() % 200))
-    rclpy.init(context=ctx, domain_id=domain)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 class Pair:
