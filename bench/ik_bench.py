@@ -50,10 +50,13 @@ from pathlib import Path
 
 import numpy as np
 
+ROOT = str(Path(__file__).resolve().parent.parent)
 try:
     import ros2_residual_ik  # noqa: F401
 except ImportError:  # run from a checkout without the package installed
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    sys.path.insert(0, ROOT)
+if ROOT not in sys.path:  # run as a script: bench.* from the checkout
+    sys.path.append(ROOT)
 from ros2_residual_ik import Solver, load_robot  # noqa: E402
 from ros2_residual_ik.model.config import find_robot_config  # noqa: E402
 from ros2_residual_ik.oracle import check_solution, pose_errors  # noqa: E402
@@ -92,7 +95,7 @@ def resolve_robot(name):
     Returns (robot, where it came from, warnings)."""
     import warnings
 
-    from real_urdfs import ARMS_BY_NAME, urdf_path
+    from bench.real_urdfs import ARMS_BY_NAME, urdf_path
     arm = ARMS_BY_NAME.get(name)
     if arm is None or name.startswith("config:"):
         path = find_robot_config(name.split(":", 1)[-1])
@@ -277,7 +280,7 @@ def make_peers(robot, names, budget, log, tracik_eps=TRACIK_EPS):
         except ImportError as exc:
             pkg = "pytracik" if name == "trac_ik" else "roboticstoolbox-python"
             skipped[name] = f"not installed ({exc}); pip install {pkg}"
-            log(f"[{robot.name}] {name} skipped: {pkg} is not installed (bench/README.md)")
+            log(f"[{robot.name}] {name} skipped: {pkg} is not installed (docs/benchmarks.md)")
             continue
         except Exception as exc:
             skipped[name] = f"{type(exc).__name__}: {exc}"
@@ -834,7 +837,7 @@ def run_from_args(args, command=None):
         out = base / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     robots = [r.strip() for r in args.robots.split(",") if r.strip()]
     if robots == ["all-arms"]:
-        from real_urdfs import ARMS
+        from bench.real_urdfs import ARMS
         robots = [a.name for a in ARMS if not a.refused]
     kinds = [k.strip() for k in args.seeds.split(",") if k.strip()]
     bad = [k for k in kinds if k not in SEED_KINDS]
@@ -860,7 +863,7 @@ def main(argv=None):
     parser = add_arguments(argparse.ArgumentParser(
         prog="bench/ik_bench.py",
         description="IK benchmark on TRAC-IK's protocol, with TRAC-IK and the Robotics "
-                    "Toolbox side by side when installed (see bench/README.md)."))
+                    "Toolbox side by side when installed (see docs/benchmarks.md)."))
     argv = sys.argv[1:] if argv is None else list(argv)
     return run_from_args(parser.parse_args(argv),
                          command=" ".join(["bench/ik_bench.py"] + argv))

@@ -1,4 +1,4 @@
-"""Where the time of a solve goes, from each kind of start (README, "Speed from any seed").
+"""Where the time of a solve goes, from each kind of start (docs/solver.md, "Speed from any seed").
 
 For real URDFs (bench/real_urdfs.py) and N random targets FK(q), this measures with the
 solver's defaults:
@@ -26,8 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ik_bench import resolve_robot, sample_problems  # noqa: E402
+ROOT = str(Path(__file__).resolve().parent.parent)
+if ROOT not in sys.path:  # run as a script: bench.* from the checkout
+    sys.path.append(ROOT)
+from bench.ik_bench import resolve_robot, sample_problems  # noqa: E402
 
 from ros2_residual_ik import Solver  # noqa: E402
 from ros2_residual_ik.ik.seeds import ROTATION_WEIGHT, SeedTable, seed_table  # noqa: E402

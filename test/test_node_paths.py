@@ -8,27 +8,17 @@ import os
 import numpy as np
 import pytest
 
-from conftest import ROOT, rest_to_rest_time, ros_import
+from conftest import ROOT, rest_to_rest_time
+from support.node import (C, CONFIG, Q_HOME, Harness, assert_good_solution,
+                          check_controller_rules, goal, request_for, wait_for)
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
 
-rclpy = ros_import("rclpy")
-ros_import("ros2_residual_ik_interfaces.srv",
-           reason="interface package not built (scripts/setup_env.sh)")
-
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-
-from ros2_residual_ik import load_robot  # noqa: E402
-from ros2_residual_ik.model.config import read_parameter_file  # noqa: E402
-from test_node import (C, CONFIG, Q_HOME, Harness, assert_good_solution,  # noqa: E402
-                       check_controller_rules, goal, request_for, wait_for)
+from ros2_residual_ik import load_robot
+from ros2_residual_ik.model.config import read_parameter_file
 
 URDF_CONFIG = os.path.join(ROOT, "config", "ur5_urdf.yaml")
-
-
-@pytest.fixture(scope="module")
-def context(ros_context):
-    return ros_context
 
 
 def overrides(path, drop=(), **extra):
@@ -66,8 +56,8 @@ def test_failure_until_the_urdf_arrives_on_robot_description(context):
         pub = h.client_node.create_publisher(String, "/urdfbot/robot_description", latched)
         with open(os.path.join(ROOT, "config", "urdf", "ur5.urdf"), encoding="utf-8") as f:
             pub.publish(String(data=f.read()))
-        assert wait_for(lambda: h.node._robot is not None, 30.0), "URDF not taken"
-        assert h.node._robot.joint_names == reference.joint_names
+        assert wait_for(lambda: h.node.robot is not None, 30.0), "URDF not taken"
+        assert h.node.robot.joint_names == reference.joint_names
 
         res = h.call(request_for(T, seed=q + 0.05, publish_trajectory=True))
         assert_good_solution(reference, res, T)
@@ -101,7 +91,7 @@ def test_a_urdf_without_velocity_limits_is_taken_and_warned_in_the_node_log(cont
         monkeypatch.setattr(h.node, "get_logger", lambda: Log())
         with warnings.catch_warnings():
             warnings.simplefilter("error")      # nothing escapes to Python's warnings
-            solver = h.node._build_solver(dict(h.node._values))
+            solver = h.node.slot.build(dict(h.node._values))
         assert any("velocity" in m and "shoulder_pan_joint" in m for m in logged), logged
         assert solver.robot.max_velocity.min() > 0
         monkeypatch.undo()

@@ -37,7 +37,7 @@ class Settings:
     max_iterations: int = 100         # per attempt
     stall_window: int = 4             # an attempt that has not halved G in this many
     #                                   iterations stops as a local minimum (8 before:
-    #                                   README, "Speed from any seed")
+    #                                   docs/solver.md, "Speed from any seed")
     restarts: bool = True             # restarts within the timeout
     restart_seeds: str = "table"      # table: the sampled poses nearest the target first
     #                                   (seeds.py), then random | random: random only

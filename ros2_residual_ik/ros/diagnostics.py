@@ -2,7 +2,7 @@
 publishes it: one DiagnosticStatus per task, named "<node>: <task>", with the hardware id
 and key/value pairs, once a period on /diagnostics.
 
-Tasks and levels (thresholds are ``diagnostics.*`` parameters, README "Diagnostics"):
+Tasks and levels (thresholds are ``diagnostics.*`` parameters, docs/node.md "Diagnostics"):
 
   IK solver    ERROR no robot model, or an internal error (FAILURE) in the period;
                WARN  at least ``failure_ratio_warn`` of the period's requests failed;
@@ -28,12 +28,10 @@ from typing import Optional
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+from .codes import FAILURE, FRAME_TRANSFORM_FAILURE, SUCCESS
+
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", DiagnosticStatus.STALE: "STALE"}
-
-# SolveIK error codes (MoveItErrorCodes values), to keep this module free of the
-# interface package
-SUCCESS, FAILURE, FRAME_TRANSFORM_FAILURE = 1, 99999, -21
 
 
 @dataclass
