@@ -53,3 +53,31 @@ def test_a_missing_interface_package_is_named_with_the_colcon_command():
     assert "Traceback" not in out.stderr, out.stderr
     assert "ros2_residual_ik_interfaces" in out.stderr
     assert "colcon build --packages-select ros2_residual_ik_interfaces" in out.stderr
+
+
+def test_the_node_warns_once_for_each_parameter_it_does_not_know(context, capfd):
+    """A misspelled parameter in the file keeps its default silently no more: the node
+    names it and the nearest known one; the known ones pass without a word."""
+    from rclpy.parameter import Parameter
+
+    from ros2_residual_ik.model.config import read_parameter_file
+    from ros2_residual_ik.ros.node import ResidualIKNode
+    from support.node import CONFIG
+    values = dict(read_parameter_file(CONFIG), **{"service.queue_sise": 3,
+                                                 "trajectory.replan_leed": 0.05,
+                                                 "max_velocty": [1.0] * 7})
+    node = ResidualIKNode(context=context, namespace="/unknown_parameters",
+                          parameter_overrides=[Parameter(k, value=v)
+                                               for k, v in values.items()])
+    try:
+        err = capfd.readouterr().err
+        for name, match in (("service.queue_sise", "service.queue_size"),
+                            ("trajectory.replan_leed", "trajectory.replan_lead"),
+                            ("max_velocty", "max_velocity")):
+            lines = [x for x in err.splitlines() if f"unknown parameter '{name}'" in x]
+            assert len(lines) == 1, err
+            assert f"did you mean '{match}'?" in lines[0]
+        assert err.count("unknown parameter") == 3, err
+        assert node.settings.service.queue_size == 8     # the misspelling changed nothing
+    finally:
+        node.destroy_node()

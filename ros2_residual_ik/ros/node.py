@@ -40,7 +40,7 @@ from .health import Counters, Health
 from .joint_states import JointStateMonitor
 from .motion_commander import MotionCommander
 from .node_clock import NodeClock
-from .settings import node_settings
+from .settings import node_settings, unknown_parameters
 from .solve_service import SolveService
 from .solver_slot import SolverSlot
 from .target_frames import TargetFrames
@@ -59,6 +59,9 @@ class ResidualIKNode(Node):
         dirs = [Path(d) for d in config_dirs] + [
             Path(d) for d in _params_file_dirs(node_kwargs.get("cli_args") or [])]
         values = self._declare_parameters()
+        for name, match in unknown_parameters(self._parameter_overrides).items():
+            hint = f"; did you mean {match!r}?" if match else ""
+            self.get_logger().warning(f"unknown parameter {name!r} is ignored{hint}")
         for spec in (parameters.NODE_PARAMETERS + parameters.INTERFACE_PARAMETERS
                      + parameters.TRAJECTORY_PARAMETERS):
             error = spec.check(values[spec.name])

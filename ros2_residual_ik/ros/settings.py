@@ -2,14 +2,15 @@
 (``parameters.py``) so that each name is written down once: ``service.queue_size`` is
 ``settings.service.queue_size``, and ``trajectory.*`` is the core's PlanningSettings.
 
-Also the check of the parameters a file sets: any name neither the table, the solver nor
-the robot model knows is reported with the closest known one.
+Also the check of the parameters a file sets: a name that neither the table, the solver,
+the robot model nor ROS knows is reported with the nearest known one.
 """
 from __future__ import annotations
 
-import difflib
 from dataclasses import field, fields, make_dataclass
 
+from ..errors import nearest
+from ..model import config
 from ..motion.planning import PlanningSettings
 from . import parameters
 
@@ -64,17 +65,9 @@ def node_settings(values: dict) -> NodeSettings:
                         fixed_frame_poses=values.get("fixed_frames.poses", []))
 
 
-def unknown_parameters(names, robot_keys, solver_keys, ignore=("use_sim_time",)) -> dict:
-    """The parameter ``names`` that nothing reads, each with the closest known name (or
-    None). ``robot_keys`` are the robot model's names (``dh_a``, ``urdf_path``, ...),
-    ``solver_keys`` the Solver's settings."""
-    known = set(parameters.SPECS) | set(robot_keys) | set(ignore) \
-        | {f"solver.{k}" for k in solver_keys} | {"fixed_frames.names", "fixed_frames.poses"}
-    known_list = sorted(known)
-    unknown = {}
-    for name in names:
-        if name in known or name.startswith("qos_overrides."):
-            continue
-        close = difflib.get_close_matches(name, known_list, n=1, cutoff=0.6)
-        unknown[name] = close[0] if close else None
-    return unknown
+def unknown_parameters(names) -> dict:
+    """The parameter ``names`` nothing reads (neither the node's table, the solver, the
+    robot model nor ROS itself), each with the nearest known name or None."""
+    known = config.known_keys()
+    return {name: nearest(name, known) for name in names
+            if name not in known and not name.startswith(config.ROS_PREFIXES)}
