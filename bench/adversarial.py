@@ -10,8 +10,8 @@ import numpy as np
 
 from bench.common import joint_range
 from bench.harness import joint_state, pose_stamped
-from ros2_residual_ik.ros.answer_contract import SEED_LIMIT_TOLERANCE
 from ros2_residual_ik.ik.solver import MODES
+from ros2_residual_ik.ros.answer_contract import SEED_LIMIT_TOLERANCE
 
 SPECIAL_FLOATS = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1.7976931348623157e308,
                   5e-324, -5e-324, 2.2250738585072014e-308, 1e-300, 1e154, -1e154,

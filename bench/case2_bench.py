@@ -41,17 +41,15 @@ ROOT = str(Path(__file__).resolve().parent.parent)
 if ROOT not in sys.path:  # run as a script: bench.* from the checkout (ik_bench finds the
     sys.path.append(ROOT)  # package)
 from bench.common import percentiles  # noqa: E402
-from bench.ik_bench import (_git_state, _loadavg, _version, fk_agreement,  # noqa: E402
-                            sample_problems)
-
-from ros2_residual_ik.model import kinematics  # noqa: E402
-from ros2_residual_ik.ik import redundancy  # noqa: E402
+from bench.ik_bench import _git_state, _loadavg, _version, fk_agreement, sample_problems  # noqa: E402
 from ros2_residual_ik import Solver, load_robot  # noqa: E402
-from ros2_residual_ik.model.config import find_robot_config  # noqa: E402
+from ros2_residual_ik.ik import redundancy  # noqa: E402
 from ros2_residual_ik.ik.objectives import make_objective  # noqa: E402
-from ros2_residual_ik.oracle import check_solution  # noqa: E402
+from ros2_residual_ik.model import kinematics  # noqa: E402
+from ros2_residual_ik.model.config import find_robot_config  # noqa: E402
 from ros2_residual_ik.model.transforms import matrix_to_quaternion  # noqa: E402
 from ros2_residual_ik.model.urdf import robot_to_urdf  # noqa: E402
+from ros2_residual_ik.oracle import check_solution  # noqa: E402
 
 ROBOTS = ("panda", "iiwa14", "seed_7dof")
 OBJECTIVES = ("M1", "M2", "M3", "paper")
@@ -173,7 +171,7 @@ def compare(a_recs, b_recs, value, lower_is_better=True, limit=BUDGET):
     and the fractions of targets where a is better, equal (within 1e-9 relative) or worse
     than b."""
     va, vb = [], []
-    for ra, rb in zip(a_recs, b_recs):
+    for ra, rb in zip(a_recs, b_recs, strict=False):
         if ra["ok"] and rb["ok"] and ra["time"] <= limit and rb["time"] <= limit:
             va.append(value(ra["q"]))
             vb.append(value(rb["q"]))

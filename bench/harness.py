@@ -114,6 +114,7 @@ class BenchClient:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
         from trajectory_msgs.msg import JointTrajectory
+
         from ros2_residual_ik_interfaces.srv import SolveIK
         self.rclpy, self.SolveIK = rclpy, SolveIK
         self.ctx = rclpy.Context()

@@ -59,9 +59,9 @@ if ROOT not in sys.path:  # run as a script: bench.* from the checkout
     sys.path.append(ROOT)
 from ros2_residual_ik import Solver, load_robot  # noqa: E402
 from ros2_residual_ik.model.config import find_robot_config  # noqa: E402
-from ros2_residual_ik.oracle import check_solution, pose_errors  # noqa: E402
 from ros2_residual_ik.model.transforms import matrix_to_quaternion  # noqa: E402
 from ros2_residual_ik.model.urdf import robot_to_urdf  # noqa: E402
+from ros2_residual_ik.oracle import check_solution, pose_errors  # noqa: E402
 
 #: Real URDFs (names from real_urdfs.ARMS): the four the issue measured, two with
 #: continuous joints, a 7-joint arm on a mobile base, an industrial 6R and a 5-joint arm.
@@ -677,7 +677,7 @@ def markdown_table(results):
             c = e["comparison"]
             ok = e["solvers"][OURS]["success_rate"]
 
-            def cell(peer, key, limit):
+            def cell(peer, key, limit, c=c):
                 if peer not in c:
                     return "–"
                 v = c[peer][key]
@@ -735,7 +735,7 @@ def plot_success_vs_budget(results, path, log=print):
     rows = (len(names) + cols - 1) // cols or 1
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
     styles = {"mid": "-", "random": "--", "near": ":"}
-    for ax, rname in zip(axes.flat, names):
+    for ax, rname in zip(axes.flat, names, strict=False):
         for kind, e in results["robots"][rname]["seeds"].items():
             for k, (sname, s) in enumerate(e["solvers"].items()):
                 rate = success_vs_budget(s["samples"]["time"],

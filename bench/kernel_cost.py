@@ -14,8 +14,8 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from ros2_residual_ik.ik import steps  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
+from ros2_residual_ik.ik import steps  # noqa: E402
 from ros2_residual_ik.ik.solver import Solver  # noqa: E402
 
 
@@ -37,7 +37,8 @@ def numpy_iteration(robot, q, T_target):
         return T @ robot.tip, axes, origins
     T, axes, origins = fk_frames(q)
     p = T[:3, 3]
-    J = np.vstack([np.column_stack([np.cross(z, p - o) for z, o in zip(axes, origins)]),
+    J = np.vstack([np.column_stack([np.cross(z, p - o)
+                                    for z, o in zip(axes, origins, strict=False)]),
                    np.column_stack(axes)])
     R = T[:3, :3]
     Re = R.T @ T_target[:3, :3]
@@ -72,13 +73,14 @@ def main(names):
         Rt, pt = np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])
         hG, hS = np.empty(0), np.empty(0, dtype=np.int64)
         # max_iterations=1: one full iteration of the compiled solver per call
-        compiled = lambda: steps.solve_attempt(  # noqa: E731
+        compiled = lambda p=p, Rt=Rt, pt=pt, q=q, robot=robot, hG=hG, hS=hS: (  # noqa: E731
+            steps.solve_attempt(
             p.chain, Rt, pt, p.w, p.rows, p.kind, q, robot.lower, robot.upper,
             robot.limited, p.jacobian, p.step_rule, p.limit_rule, 1, 10, p.params, hG, hS,
             steps.NO_CASE2, p.zw, q, robot.mid, robot.max_velocity, robot.max_acceleration,
-            0, np.inf)
+            0, np.inf))
         compiled()
-        t_np = timed(lambda: numpy_iteration(robot, q, T), number=500)
+        t_np = timed(lambda robot=robot, q=q, T=T: numpy_iteration(robot, q, T), number=500)
         t_c = timed(compiled)
         print(f"{name:>10s} {t_np * 1e6:10.1f} {t_c * 1e6:12.2f} {t_np / t_c:7.1f}")
 

@@ -30,8 +30,18 @@ if __package__ in (None, ""):          # run as a script: the repository root fi
 
 import numpy as np  # noqa: E402
 
-from bench.common import (RESULTS, ROOT, circle, home, joint_range, load_average,  # noqa: E402
-                          local_dds, percentiles, report_header, write_report)
+from bench.common import (  # noqa: E402
+    RESULTS,
+    ROOT,
+    circle,
+    home,
+    joint_range,
+    load_average,
+    local_dds,
+    percentiles,
+    report_header,
+    write_report,
+)
 from bench.common import progress as _progress  # noqa: E402
 from bench.harness import BenchClient, NodeProcess, joint_state, pose_stamped  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402

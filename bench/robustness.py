@@ -49,11 +49,23 @@ if __package__ in (None, ""):          # run as a script: the repository root fi
 import numpy as np  # noqa: E402
 
 from bench.adversarial import flood_requests  # noqa: E402
-from bench.common import RESULTS, load_average, local_dds, report_header, \
-    write_report  # noqa: E402
+from bench.common import (
+    RESULTS,
+    load_average,
+    local_dds,
+    report_header,
+    write_report,  # noqa: E402
+)
 from bench.harness import PANDA, TABLE_ARGS, NodeProcess, pose_stamped, rss_kib  # noqa: E402
-from bench.robustness_phases import (adversarial_phase, client_for, flood_phase,  # noqa: E402
-                                     flood_worker, progress, sigterm_phase, stream_phase)
+from bench.robustness_phases import (  # noqa: E402
+    adversarial_phase,
+    client_for,
+    flood_phase,
+    flood_worker,
+    progress,
+    sigterm_phase,
+    stream_phase,
+)
 from bench.robustness_report import markdown  # noqa: E402
 
 

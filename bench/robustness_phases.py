@@ -13,12 +13,25 @@ from collections import Counter
 import numpy as np
 
 from bench.adversarial import RequestFactory, TopicGarbage, flood_requests
-from bench.common import ROOT, circle, percentiles, progress as _progress
-from bench.harness import PANDA, TABLE, TABLE_ARGS, BenchClient, NodeProcess, joint_state, \
-    pose_stamped
+from bench.common import ROOT, circle, percentiles
+from bench.common import progress as _progress
+from bench.harness import (
+    PANDA,
+    TABLE,
+    TABLE_ARGS,
+    BenchClient,
+    NodeProcess,
+    joint_state,
+    pose_stamped,
+)
 from ros2_residual_ik.oracle import check_solution
-from ros2_residual_ik.ros.answer_contract import (DEFAULTS, Context, answer_problems,
-                                                  frames_for, trajectory_problems)
+from ros2_residual_ik.ros.answer_contract import (
+    DEFAULTS,
+    Context,
+    answer_problems,
+    frames_for,
+    trajectory_problems,
+)
 from ros2_residual_ik.ros.codes import TIMED_OUT
 from ros2_residual_ik.ros.guard import ROUNDING
 
@@ -113,6 +126,7 @@ def flood_worker(args):
     clock); the node's reply time is the answer's DDS source time."""
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+
     from ros2_residual_ik import load_robot
     from ros2_residual_ik_interfaces.srv import SolveIK
     robot = load_robot(PANDA)

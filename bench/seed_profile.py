@@ -30,7 +30,6 @@ ROOT = str(Path(__file__).resolve().parent.parent)
 if ROOT not in sys.path:  # run as a script: bench.* from the checkout
     sys.path.append(ROOT)
 from bench.ik_bench import resolve_robot, sample_problems  # noqa: E402
-
 from ros2_residual_ik import Solver  # noqa: E402
 from ros2_residual_ik.ik.seeds import ROTATION_WEIGHT, SeedTable, seed_table  # noqa: E402
 
@@ -128,7 +127,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")  # the URDFs' warnings (bench/ik_bench.py records them)
     if args.tables:
-        variants = [tuple(t(v) for t, v in zip((int, float, float), x.split(":")))
+        variants = [tuple(t(v) for t, v in zip((int, float, float), x.split(":"), strict=False))
                     for x in args.tables.split(",")]
         print("| robot | " + " | ".join(f"{a} samples, spread {b:g}, weight {c:g}"
                                          for a, b, c in variants) + " |")

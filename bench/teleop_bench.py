@@ -34,8 +34,18 @@ if __package__ in (None, ""):          # run as a script: the repository root fi
 
 import numpy as np  # noqa: E402
 
-from bench.common import (RESULTS, circle, circle_points, home, joint_range,  # noqa: E402
-                          load_average, local_dds, percentiles, report_header, write_report)
+from bench.common import (  # noqa: E402
+    RESULTS,
+    circle,
+    circle_points,
+    home,
+    joint_range,
+    load_average,
+    local_dds,
+    percentiles,
+    report_header,
+    write_report,
+)
 from bench.common import progress as _progress  # noqa: E402
 from bench.harness import BenchClient, NodeProcess, pose_stamped  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
@@ -76,6 +86,7 @@ class Bench(BenchClient):
 def start_controller(bench, robot_file, q0, from_desired, seconds):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+
     from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
     controller = MockJointTrajectoryController(context=bench.ctx, parameter_overrides=[
         Parameter("robot_file", value=robot_file),

@@ -3,8 +3,14 @@
 robot) <- ``ik`` (the solver) <- ``motion`` (trajectories) <- ``ros`` (everything that
 imports ROS); ``oracle`` is the independent check, and ``cli`` wires the command line.
 Nothing outside ``ros`` imports ROS."""
-from .errors import (ConfigError, EmptyChainError, IKError, InvalidOptionError,
-                     InvalidSeedError, InvalidTargetError)
+from .errors import (
+                     ConfigError,
+                     EmptyChainError,
+                     IKError,
+                     InvalidOptionError,
+                     InvalidSeedError,
+                     InvalidTargetError,
+)
 from .ik.solver import IKResult, Solver, Status, solve, warmup
 from .model.config import load_robot
 from .model.robot import Joint, Robot

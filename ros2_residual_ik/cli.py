@@ -18,15 +18,15 @@ import sys
 
 import numpy as np
 
-from .ik import paper
-from .model.config import find_robot_config, load_robot
 from .errors import IKError
-from .model.parsing import parse_numbers, parse_pose
-from .ros import client
-from .ros.client import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NO_SOLUTION, EXIT_OK,
-                         ClientError)
+from .ik import paper
 from .ik.solver import MODES, Solver
+from .model.config import find_robot_config, load_robot
+from .model.parsing import parse_numbers, parse_pose
 from .model.transforms import pose_to_matrix
+from .ros import client
+from .ros.client import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NO_SOLUTION, EXIT_OK, ClientError
+
 
 def _options(pairs):
     out = {}
@@ -72,7 +72,7 @@ def cmd_solve(args):
     else:
         print(f"{'solved' if result.success else 'NOT solved'} ({d['status']}): "
               f"{result.message}")
-        for name, value in zip(robot.joint_names, result.q):
+        for name, value in zip(robot.joint_names, result.q, strict=False):
             print(f"  {name:>16s} = {value: .6f}")
         print(f"  position error {result.position_error:.3e} m, orientation error "
               f"{result.orientation_error:.3e} rad, {result.iterations} iterations, "

@@ -1,6 +1,5 @@
 """Named exceptions of the solver core. Every bad input raises one of these."""
 import difflib
-from typing import Optional
 
 
 class IKError(Exception):
@@ -34,7 +33,7 @@ class InvalidOptionError(IKError, ValueError):
     """An unknown solver option, or a value outside its allowed range."""
 
 
-def nearest(name: str, known) -> Optional[str]:
+def nearest(name: str, known) -> str | None:
     """The name of ``known`` nearest ``name`` (difflib's ratio, at least 0.6), or None."""
     match = difflib.get_close_matches(name, list(known), n=1)
     return match[0] if match else None

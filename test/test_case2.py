@@ -4,7 +4,6 @@ with each Jacobian, zero weights, refused combinations. Every solution is checke
 independent FK (conftest.assert_solution) and against the limits."""
 import numpy as np
 import pytest
-from conftest import assert_solution, assert_within_limits
 from scipy.optimize import LinearConstraint, minimize, minimize_scalar
 from scipy.spatial.transform import Rotation
 
@@ -12,6 +11,8 @@ from ros2_residual_ik import InvalidOptionError, solve
 from ros2_residual_ik.ik.objectives import make_objective
 from support.case2 import case2_correction
 from support.robots import eight_dof
+
+from conftest import assert_solution, assert_within_limits
 
 SEVEN_DOF = ["panda", "iiwa14", "seed_7dof"]
 NAMED = ["M1", "M2", "M3", "paper"]
@@ -303,9 +304,9 @@ def test_euler_residual_with_broyden_is_refused(robots):
 def test_euler_jacobian_matches_the_residual(robots):
     """The analytic Jacobian for eq. 5 equals -dr/dq by central differences wherever the
     tilt is not near zero (the residual is singular there)."""
-    from ros2_residual_ik.model import kinematics
     from ros2_residual_ik.ik import steps
     from ros2_residual_ik.ik.residuals import EULER
+    from ros2_residual_ik.model import kinematics
     robot = robots["panda"]
     rng = np.random.default_rng(20)
     chain = (robot.origins, robot.tip, robot.axes, robot.types,
@@ -457,8 +458,8 @@ def test_compiled_clock_is_perf_counter():
 def test_attempt_stops_at_a_past_deadline(robots, case2):
     """An attempt whose deadline has passed stops before its first step (outcome
     DEADLINE), and the solve reports a timeout with the best effort within the limits."""
-    from ros2_residual_ik.ik import steps
     from ros2_residual_ik import Solver
+    from ros2_residual_ik.ik import steps
     robot = robots["panda"]
     solver = Solver(robot, objective="M3" if case2 else None)
     p = solver._problem

@@ -11,10 +11,11 @@ import textwrap
 import numpy as np
 import pytest
 
-from conftest import ROOT, assert_solution, config_path
 from ros2_residual_ik import cli, load_robot
-from ros2_residual_ik.ros import client
 from ros2_residual_ik.model.transforms import matrix_to_pose, pose_to_matrix
+from ros2_residual_ik.ros import client
+
+from conftest import ROOT, assert_solution, config_path
 
 
 def run(capsys, *argv):

@@ -10,15 +10,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from conftest import ros_import
-from ros2_residual_ik.ik import paper
 from ros2_residual_ik import cli
 from ros2_residual_ik.errors import InvalidTargetError
+from ros2_residual_ik.ik import paper
 from ros2_residual_ik.model.parsing import ParseError, parse_joint_names, parse_numbers, parse_pose
+from ros2_residual_ik.model.transforms import (
+    matrix_to_quaternion,
+    normalize_quaternion,
+    quaternion_to_matrix,
+)
 from ros2_residual_ik.ros import client
 from ros2_residual_ik.ros.client import ClientError, build_call_request, send_plan
-from ros2_residual_ik.model.transforms import (matrix_to_quaternion, normalize_quaternion,
-                                         quaternion_to_matrix)
+
+from conftest import ros_import
 
 
 def rotation_to_quaternion(m):
@@ -341,9 +345,7 @@ def ros_stub():
 
 def test_call_round_trip_with_a_stub_service(ros_stub, capsys):
     srv = ros_import("ros2_residual_ik_interfaces.srv")
-    from trajectory_msgs.msg import JointTrajectoryPoint
-
-    from trajectory_msgs.msg import JointTrajectory
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     seen = []
     traj_topic = f"/stub_joint_trajectory_{os.getpid()}"

@@ -7,12 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from conftest import assert_solution, assert_within_limits
-from ros2_residual_ik import (InvalidOptionError, InvalidSeedError, InvalidTargetError, Status,
-                              solve)
+from ros2_residual_ik import InvalidOptionError, InvalidSeedError, InvalidTargetError, Status, solve
 from ros2_residual_ik.model.config import robot_from_parameters
 from ros2_residual_ik.oracle import pose_errors
-from support.geometry import rot_x as Rx, rot_y as Ry, rot_z as Rz
+from support.geometry import rot_x as Rx
+from support.geometry import rot_y as Ry
+from support.geometry import rot_z as Rz
+
+from conftest import assert_solution, assert_within_limits
 
 PI = math.pi
 
@@ -24,7 +26,10 @@ def axis_angle(u, t):
     return np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * K @ K
 
 
-def residual_of(kind, Rt, Ra=np.eye(3), pa=np.zeros(3), pt=np.zeros(3)):
+def residual_of(kind, Rt, Ra=None, pa=None, pt=None):
+    Ra = np.eye(3) if Ra is None else Ra
+    pa = np.zeros(3) if pa is None else pa
+    pt = np.zeros(3) if pt is None else pt
     from ros2_residual_ik.ik.residuals import RESIDUALS, residual
     r = np.empty(6)
     angle = residual(np.ascontiguousarray(Ra, float), np.asarray(pa, float),

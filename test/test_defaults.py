@@ -4,10 +4,11 @@ eq. 7 is one option away, and the paper's example keeps it."""
 import os
 
 import numpy as np
-from conftest import CONFIG, assert_solution
 
 from ros2_residual_ik import Settings, Solver, load_robot, solve
 from ros2_residual_ik.ik.paper import PAPER_SETTINGS
+
+from conftest import CONFIG, assert_solution
 
 
 def test_the_default_residual_is_the_rotation_vector():

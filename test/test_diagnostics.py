@@ -9,13 +9,12 @@ pytest.importorskip("diagnostic_msgs.msg")
 pytest.importorskip("visualization_msgs.msg")
 
 from builtin_interfaces.msg import Time  # noqa: E402
+from visualization_msgs.msg import Marker  # noqa: E402
 
 from ros2_residual_ik import load_robot  # noqa: E402
 from ros2_residual_ik.ros import diagnostics as d  # noqa: E402
-from ros2_residual_ik.ros.codes import (FAILURE, FRAME_TRANSFORM_FAILURE,  # noqa: E402
-                                        NO_IK_SOLUTION, SUCCESS)
+from ros2_residual_ik.ros.codes import FAILURE, FRAME_TRANSFORM_FAILURE, NO_IK_SOLUTION, SUCCESS  # noqa: E402
 from ros2_residual_ik.ros.markers import answer_markers  # noqa: E402
-from visualization_msgs.msg import Marker  # noqa: E402
 
 from conftest import config_path  # noqa: E402
 
@@ -112,6 +111,7 @@ def test_markers_of_an_answer():
 
 def test_shipped_rviz_config_shows_the_nodes_markers():
     import yaml
+
     from conftest import CONFIG
     doc = yaml.safe_load(open(f"{CONFIG}/residual_ik.rviz"))
     displays = {d["Class"]: d for d in doc["Visualization Manager"]["Displays"]}

@@ -4,10 +4,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from ros2_residual_ik.model.frames import (DisconnectedFramesError, ExtrapolationError,
-                                     FrameBuffer, FrameTransformError, UnknownFrameError)
-from ros2_residual_ik.oracle import pose_matrix as reference   # scipy's Rotation
-
+from ros2_residual_ik.model.frames import (
+    DisconnectedFramesError,
+    ExtrapolationError,
+    FrameBuffer,
+    FrameTransformError,
+    UnknownFrameError,
+)
+from ros2_residual_ik.oracle import pose_matrix as reference  # scipy's Rotation
 
 RNG = np.random.default_rng(3)
 WORLD_BASE = ([0.3, -0.2, 0.1], Rotation.from_euler("z", 0.7).as_quat())

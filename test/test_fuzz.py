@@ -37,10 +37,13 @@ from bench.harness import TABLE  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
 from ros2_residual_ik.errors import InvalidSeedError, InvalidTargetError  # noqa: E402
 from ros2_residual_ik.oracle import pose_matrix  # noqa: E402
-from ros2_residual_ik.ros.conversions import (joint_state_size_error,  # noqa: E402
-                                              matrix_from_pose, seed_from_joint_state)
 from ros2_residual_ik.ros import answer_contract as rules  # noqa: E402
 from ros2_residual_ik.ros import codes as C  # noqa: E402
+from ros2_residual_ik.ros.conversions import (  # noqa: E402
+    joint_state_size_error,
+    matrix_from_pose,
+    seed_from_joint_state,
+)
 from ros2_residual_ik.ros.joint_states import JointStateCache  # noqa: E402
 from ros2_residual_ik.ros.node import ResidualIKNode  # noqa: E402
 
@@ -214,7 +217,7 @@ def test_joint_state_cache_never_takes_a_non_finite_position(messages):
         assert hit == -1 if len(msg_names) != len(positions) else 0 <= hit <= len(msg_names)
     q, age, missing = cache.snapshot(10.0)
     heard = np.isfinite(q)
-    assert sorted(missing) == sorted(n for n, h in zip(NAMES, heard) if not h)
+    assert sorted(missing) == sorted(n for n, h in zip(NAMES, heard, strict=False) if not h)
     assert (age == math.inf) == bool(missing)
 
 

@@ -15,10 +15,8 @@ pytest.importorskip("rclpy")
 from geometry_msgs.msg import Pose  # noqa: E402
 
 from ros2_residual_ik import Solver, load_robot  # noqa: E402
-from ros2_residual_ik.oracle import (pose_errors, pose_matrix, pose_matrix_fast,  # noqa: E402
-                                     rotation_angle)
-from ros2_residual_ik.ros.guard import (AnswerRejected, check_answer, guard_frames,  # noqa: E402
-                                        tolerances)
+from ros2_residual_ik.oracle import pose_errors, pose_matrix, pose_matrix_fast, rotation_angle  # noqa: E402
+from ros2_residual_ik.ros.guard import AnswerRejected, check_answer, guard_frames, tolerances  # noqa: E402
 
 ROBOT = load_robot(config_path("panda"))
 scales = st.sampled_from([1.0, -3.0, 1e-300, 1e-320, 1e154, 1e300])

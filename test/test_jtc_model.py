@@ -3,8 +3,11 @@ message, and a replanned stream from CommandTimeline executed in both bridge mod
 import numpy as np
 import pytest
 
-from ros2_residual_ik.motion.jtc_model import (JointTrajectoryControllerModel, Message,
-                                               TrajectoryRejected)
+from ros2_residual_ik.motion.jtc_model import (
+    JointTrajectoryControllerModel,
+    Message,
+    TrajectoryRejected,
+)
 from ros2_residual_ik.motion.planning import CommandTimeline
 from ros2_residual_ik.motion.trajectory import MotionLimits, MotionState, joint_motion
 

@@ -10,8 +10,9 @@ import textwrap
 import uuid
 from pathlib import Path
 
-from conftest import ROOT
 from ros2_residual_ik.ik import kernel_cache
+
+from conftest import ROOT
 
 
 def plant(folder, names):

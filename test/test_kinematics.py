@@ -21,8 +21,8 @@ HALF_PI = np.pi / 2
 def q_strategy(robot):
     lo = np.where(robot.limited, robot.lower, -np.pi)
     hi = np.where(robot.limited, robot.upper, np.pi)
-    return st.tuples(*[st.floats(float(a), float(b), allow_nan=False) for a, b in zip(lo, hi)]
-                     ).map(np.array)
+    return st.tuples(*[st.floats(float(a), float(b), allow_nan=False)
+                       for a, b in zip(lo, hi, strict=False)]).map(np.array)
 
 
 def test_shipped_robots_are_there():

@@ -96,10 +96,10 @@ def test_a_motion_is_logged_when_it_starts_and_when_it_ends(context):
         lines = drive(ctl, t0 + 10**9, 4.0)
         texts = [x for _, x in lines]
         assert texts[0].startswith("moving (motion 1): 1 trajectories received, 0 rejected")
-        assert all(a != b for a, b in zip(texts, texts[1:]))
+        assert all(a != b for a, b in zip(texts, texts[1:], strict=False))
         # while it moves, one line per report period at most; at rest at once, then silence
         moving = [t for t, x in lines if x.startswith("moving")]
-        assert all(b - a >= 0.3e9 for a, b in zip(moving, moving[1:]))
+        assert all(b - a >= 0.3e9 for a, b in zip(moving, moving[1:], strict=False))
         assert 1 <= len(moving) <= 4
         (end_time, end), = [(t, x) for t, x in lines if x.startswith("at rest")]
         assert end == texts[-1] and end_time <= t0 + 2.1e9

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from conftest import assert_solution, assert_within_limits
 from ros2_residual_ik import solve
 
+from conftest import assert_solution, assert_within_limits
 
 # -- distance ------------------------------------------------------------------------------
 

@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from conftest import assert_solution, config_path, rest_to_rest_time
 from ros2_residual_ik import Joint, Robot, Solver
 from ros2_residual_ik.model.config import read_parameter_file, robot_from_parameters
 from ros2_residual_ik.motion.planning import PlanningError, PlanningSettings, plan_motion
+
+from conftest import assert_solution, config_path, rest_to_rest_time
 
 
 def turntable():
@@ -73,7 +74,7 @@ def test_scaling_sets_the_duration_and_bounds_the_motion(robots, velocity_scalin
     v = robot.max_velocity * velocity_scaling
     a = robot.max_acceleration * acceleration_scaling
     j = robot.max_jerk * jerk_scaling
-    times = [rest_to_rest_time(*x) for x in zip(goal - start, v, a, j)]
+    times = [rest_to_rest_time(*x) for x in zip(goal - start, v, a, j, strict=False)]
     traj = plan.trajectory
     assert traj.duration == pytest.approx(max(times), abs=1e-8)
     assert np.all(np.abs(traj.velocities) <= v * (1 + 1e-9))

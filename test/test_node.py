@@ -10,9 +10,26 @@ import time
 
 import numpy as np
 import pytest
-from support.node import (C, CONFIG, Q_HOME, TABLE, Harness, SolveIK, assert_good_solution,
-                          check_controller_rules, goal, pose_errors, pose_msg, rclpy,
-                          request_for, wait_for)
+
+from support.node import (
+    CONFIG,
+    Q_HOME,
+    TABLE,
+    C,
+    Harness,
+    SolveIK,
+    assert_good_solution,
+    check_controller_rules,
+    goal,
+    pose_errors,
+    pose_msg,
+    rclpy,
+    request_for,
+    wait_for,
+)
+
+# support.node skips (or fails) the module before the ROS imports below
+# isort: split
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
@@ -343,7 +360,7 @@ def execute_stream(robot, messages, from_desired, latency_ns=3_000_000, tick_ns=
         c = ctl.update(t)
         out.append((c.position, c.velocity, c.acceleration))
         t += tick_ns
-    return [np.array(x) for x in zip(*out)]
+    return [np.array(x) for x in zip(*out, strict=False)]
 
 
 def assert_within_motion_limits(robot, P, V, A, tick=0.002):
@@ -362,7 +379,7 @@ def test_topic_target_publishes_a_controller_ready_trajectory(ik):
     T = near_home(robot)
     before = ik.traj_count()
     send_target(ik, T)
-    assert wait_for(lambda: ik.traj_count() > before, 5.0)
+    assert wait_for(lambda b=before: ik.traj_count() > b, 5.0)
     traj = ik.trajectories[-1][1]
     check_controller_rules(robot, traj, T, start=Q_HOME)
 
@@ -377,7 +394,7 @@ def test_a_new_target_mid_motion_blends_without_a_jump(ik):
     targets = [near_home(robot, dq) for dq in (0.06, 0.12, 0.12, 0.12)]
     for T in targets:
         send_target(ik, T)
-        assert wait_for(lambda: ik.traj_count() > before, 5.0)
+        assert wait_for(lambda b=before: ik.traj_count() > b, 5.0)
         before = ik.traj_count()
         time.sleep(0.03)
     msgs = [m for _, m in ik.trajectories[-len(targets):]]

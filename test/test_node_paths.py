@@ -8,9 +8,22 @@ import os
 import numpy as np
 import pytest
 
+from support.node import (
+    CONFIG,
+    Q_HOME,
+    C,
+    Harness,
+    assert_good_solution,
+    check_controller_rules,
+    goal,
+    request_for,
+    wait_for,
+)
+
 from conftest import ROOT, rest_to_rest_time
-from support.node import (C, CONFIG, Q_HOME, Harness, assert_good_solution,
-                          check_controller_rules, goal, request_for, wait_for)
+
+# support.node skips (or fails) the module before the ROS imports below
+# isort: split
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -154,7 +167,8 @@ def test_velocity_and_acceleration_scaling_time_the_published_trajectory(
         v = robot.max_velocity * velocity_scaling
         a = robot.max_acceleration * acceleration_scaling
         expected = replan_lead(ik) + max(rest_to_rest_time(*x)
-                                         for x in zip(q_goal - Q_HOME, v, a, robot.max_jerk))
+                                         for x in zip(q_goal - Q_HOME, v, a, robot.max_jerk,
+                                                      strict=False))
         assert point_times(traj)[-1] == pytest.approx(expected, abs=1e-6)
         for p in traj.points:
             assert np.all(np.abs(p.velocities) <= v * (1 + 1e-9))
@@ -179,6 +193,6 @@ def test_scaling_out_of_range_is_refused_and_the_old_value_kept(ik):
     assert_good_solution(robot, res, T)
     q_goal = np.array(res.trajectory.points[-1].positions)
     full = replan_lead(ik) + max(rest_to_rest_time(*x) for x in zip(
-        q_goal - Q_HOME, robot.max_velocity, robot.max_acceleration, robot.max_jerk))
+        q_goal - Q_HOME, robot.max_velocity, robot.max_acceleration, robot.max_jerk, strict=False))
     assert point_times(res.trajectory)[-1] == pytest.approx(full, abs=1e-6)
 

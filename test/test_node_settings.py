@@ -1,5 +1,6 @@
 """The node's typed settings, built from the parameter table alone, and the program's
 answer when the interface package is missing."""
+import dataclasses
 import subprocess
 import sys
 
@@ -32,7 +33,7 @@ def test_values_override_their_fields_and_the_rest_keep_the_defaults():
     assert s.trajectory.velocity_scaling == NodeSettings().trajectory.velocity_scaling
     assert s.joint_state_timeout == 0.0 and s.target_max_age == 0.5
     assert s.fixed_frame_names == ["table"] and len(s.fixed_frame_poses) == 7
-    with pytest.raises(Exception):          # frozen: one object per parameter change
+    with pytest.raises(dataclasses.FrozenInstanceError):   # one object per change
         s.service.queue_size = 4
 
 

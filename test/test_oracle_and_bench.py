@@ -8,9 +8,9 @@ import pytest
 from bench import ik_bench as benchmark
 from ros2_residual_ik import load_robot
 from ros2_residual_ik.model.config import find_robot_config
-from ros2_residual_ik.oracle import check_solution, limit_violation, pose_errors
-from ros2_residual_ik.model.transforms import matrix_to_quaternion as rotation_to_quaternion
 from ros2_residual_ik.model.robot import joint_transform
+from ros2_residual_ik.model.transforms import matrix_to_quaternion as rotation_to_quaternion
+from ros2_residual_ik.oracle import check_solution, limit_violation, pose_errors
 
 
 @pytest.fixture(scope="module")

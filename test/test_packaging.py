@@ -87,8 +87,9 @@ def test_interface_package_declares_what_its_srv_uses():
 def test_setup_installs_every_shipped_file():
     """What `colcon build` installs into share/ros2_residual_ik: the manifest, the ament
     index marker, every robot file (also in sub-folders) and the launch files."""
-    import setuptools  # noqa: F401  (before distutils: setuptools provides it)
     from distutils.core import run_setup
+
+    import setuptools  # noqa: F401  (before distutils: setuptools provides it)
     cwd = os.getcwd()
     try:
         os.chdir(ROOT)

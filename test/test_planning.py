@@ -3,11 +3,12 @@ against the limits, and PlanningError where no motion exists."""
 import numpy as np
 import pytest
 
-from conftest import assert_solution, assert_within_limits
 from ros2_residual_ik import InvalidOptionError, Solver
 from ros2_residual_ik.errors import IKError
-from ros2_residual_ik.oracle import pose_errors
 from ros2_residual_ik.motion.planning import PlanningError, PlanningSettings, plan_motion
+from ros2_residual_ik.oracle import pose_errors
+
+from conftest import assert_solution, assert_within_limits
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,6 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-from conftest import assert_solution
 from scipy.spatial.transform import Rotation
 
 from bench.real_urdfs import (  # noqa: E402
@@ -23,10 +22,11 @@ from bench.real_urdfs import (  # noqa: E402
     relative_path,
     urdf_path,
 )
-
 from ros2_residual_ik import ConfigError, EmptyChainError, load_robot, solve  # noqa: E402
-from ros2_residual_ik.oracle import pose_errors  # noqa: E402
 from ros2_residual_ik.model.urdf import URDFWarning  # noqa: E402
+from ros2_residual_ik.oracle import pose_errors  # noqa: E402
+
+from conftest import assert_solution
 
 MISSING = [p for p in PACKAGES if not installed(p)]
 pytestmark = pytest.mark.skipif(bool(MISSING), reason=f"{MISSING} not installed "
@@ -81,7 +81,7 @@ def assert_fk_matches_xml(robot, path, rng, count=5):
     assert robot.joint_names == moving
     for _ in range(count):
         q = robot.random_q(rng)
-        pos, ori = pose_errors(xml_fk(chain, dict(zip(moving, q))), robot.fk(q))
+        pos, ori = pose_errors(xml_fk(chain, dict(zip(moving, q, strict=False))), robot.fk(q))
         assert pos < 1e-9 and ori < 1e-9, (robot.name, pos, ori)
 
 

@@ -11,9 +11,26 @@ import time
 import numpy as np
 import pytest
 
+from support.node import (
+    CONFIG,
+    Q_HOME,
+    TABLE,
+    C,
+    Harness,
+    SolveIK,
+    assert_good_solution,
+    goal,
+    pose_errors,
+    pose_msg,
+    rclpy,
+    request_for,
+    wait_for,
+)
+
 from conftest import ROOT
-from support.node import (C, CONFIG, Q_HOME, TABLE, Harness, SolveIK, assert_good_solution,
-                          goal, pose_errors, pose_msg, rclpy, request_for, wait_for)
+
+# support.node skips (or fails) the module before the ROS imports below
+# isort: split
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.executors import SingleThreadedExecutor
@@ -433,7 +450,7 @@ def test_robot_description_republished_while_requests_are_in_flight(context):
                                   publish_trajectory=True)
                 done = threading.Event()
                 future = cli.call_async(req)
-                future.add_done_callback(lambda _: done.set())
+                future.add_done_callback(lambda _, done=done: done.set())
                 assert done.wait(30.0), "a request was not answered"
                 answers.append((req, future.result()))
         streamer = threading.Thread(target=stream, daemon=True)

@@ -8,8 +8,22 @@ import numpy as np
 import pytest
 import yaml
 
-from support.node import (C, CONFIG, Q_HOME, Harness, SolveIK, assert_good_solution,
-                          check_controller_rules, goal, rclpy, request_for, wait_for)
+from support.node import (
+    CONFIG,
+    Q_HOME,
+    C,
+    Harness,
+    SolveIK,
+    assert_good_solution,
+    check_controller_rules,
+    goal,
+    rclpy,
+    request_for,
+    wait_for,
+)
+
+# support.node skips (or fails) the module before the ROS imports below
+# isort: split
 
 tf2_msgs = pytest.importorskip("tf2_msgs.msg", reason="tf2_msgs not built "
                                "(scripts/setup_env.sh)")
@@ -125,6 +139,7 @@ def test_tf2_msgs_has_jazzys_type_hash():
     """Identical definitions give the hash that real tf2 publishers announce."""
     import json
     import os
+
     import tf2_msgs as pkg
     share = os.path.join(os.path.dirname(pkg.__file__), *[".."] * 4, "share")
     path = os.path.join(share, "tf2_msgs", "msg", "TFMessage.json")
@@ -160,7 +175,7 @@ def test_target_in_the_moving_tool_frame_at_its_stamp(ik):
     now = ik.client_node.get_clock().now().nanoseconds * 1e-9
     for back in (0.3, 0.137, 0.05):           # between the 50 Hz samples, not on them
         t = now - back
-        assert wait_for(lambda: has_tool_data(ik, t), 5.0)   # a loaded machine lags
+        assert wait_for(lambda t=t: has_tool_data(ik, t), 5.0)   # a loaded machine lags
         T_tool = np.linalg.inv(world_tool(t)) @ WORLD_BASE @ T_base
         req = request_for(T_tool, frame="tool", seed=Q_HOME)
         req.target.header.stamp = stamp_of(t)
@@ -449,6 +464,7 @@ def test_two_robots_in_two_namespaces_side_by_side(context, tmp_path):
 def test_managed_node_transitions_by_lifecycle_services(context):
     from lifecycle_msgs.msg import State, Transition
     from lifecycle_msgs.srv import ChangeState, GetState
+
     from ros2_residual_ik.ros.node import ManagedResidualIKNode
     node = ManagedResidualIKNode(context=context, namespace="/managed",
                                  cli_args=["--ros-args", "--params-file", CONFIG])

@@ -3,10 +3,11 @@ nearest samples are found exactly, the table is reproducible, and the solver use
 without giving up the user's seed when that seed is near."""
 import numpy as np
 import pytest
-from conftest import assert_solution
 
 from ros2_residual_ik import Solver
 from ros2_residual_ik.ik.seeds import NEAREST, SeedTable, nearest, seed_table
+
+from conftest import assert_solution
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +53,7 @@ def test_a_robot_s_table_is_built_once_on_first_use_also_from_threads():
     import threading
 
     from ros2_residual_ik import load_robot
+
     from conftest import config_path
     robot = load_robot(config_path("ur5"))
     got = []
@@ -216,7 +218,7 @@ def test_solves_in_parallel_threads_share_a_solver(robots):
         t.start()
     for t in threads:
         t.join()
-    for (T, _), one, result in zip(problems, alone, answers):
+    for (T, _), one, result in zip(problems, alone, answers, strict=False):
         assert result.success, result.message
         assert_solution(robot, result.q, T)
         np.testing.assert_array_equal(result.q, one.q)

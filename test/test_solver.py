@@ -5,13 +5,23 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import SHIPPED, assert_solution, assert_within_limits, config_path
-from ros2_residual_ik import (ConfigError, EmptyChainError, InvalidOptionError,
-                              InvalidSeedError, InvalidTargetError, Joint, Robot, Status,
-                              load_robot, solve)
-from ros2_residual_ik.model.config import robot_from_parameters
+from ros2_residual_ik import (
+    ConfigError,
+    EmptyChainError,
+    InvalidOptionError,
+    InvalidSeedError,
+    InvalidTargetError,
+    Joint,
+    Robot,
+    Status,
+    load_robot,
+    solve,
+)
 from ros2_residual_ik.ik.objectives import make_objective
+from ros2_residual_ik.model.config import robot_from_parameters
 from support.robots import eight_dof
+
+from conftest import SHIPPED, assert_solution, assert_within_limits, config_path
 
 
 def targets(robot, count, seed=0):
@@ -110,6 +120,7 @@ def test_fewer_than_six_joints_give_the_least_squares_solution():
     """n = 3 < 6 and a target out of the plane: eq. 15's least-squares correction drives
     the solver to a stationary point of G, the same minimum scipy's least squares finds."""
     from scipy.optimize import least_squares
+
     from ros2_residual_ik.ik.residuals import ROTVEC, residual
     robot = planar_3r()
     T = robot.fk([0.3, 0.5, -0.4])
@@ -278,7 +289,7 @@ def test_history_records_G_and_step_types(robots):
     res = solve(robot, T, history=True, restarts=False)
     assert res.success and res.history
     Gs = [h["G"] for h in res.history]
-    assert all(b < a for a, b in zip(Gs, Gs[1:]))       # eq. 28 holds at every step
+    assert all(b < a for a, b in zip(Gs, Gs[1:], strict=False))       # eq. 28 holds at every step
     assert Gs[-1] < 1e-10
     assert {h["step"] for h in res.history[:-1]} <= {"newton", "gradient", "dogleg"}
 

@@ -7,11 +7,20 @@ from hypothesis import strategies as st
 from ruckig import InputParameter, Ruckig
 from ruckig import Trajectory as RuckigTrajectory
 
-from ros2_residual_ik.motion.trajectory import (MotionLimits, MotionState, TrajectoryError,
-                                                brake_motion, cartesian_waypoints, interpolate_pose,
-                                                joint_motion, path_motion, pose_distance, quintic,
-                                                sample_times)
 from ros2_residual_ik.model.transforms import matrix_to_quaternion, quaternion_to_matrix, slerp
+from ros2_residual_ik.motion.trajectory import (
+    MotionLimits,
+    MotionState,
+    TrajectoryError,
+    brake_motion,
+    cartesian_waypoints,
+    interpolate_pose,
+    joint_motion,
+    path_motion,
+    pose_distance,
+    quintic,
+    sample_times,
+)
 
 LIMITS = MotionLimits.of(7, [2.0, 2.0, 2.0, 2.0, 10.0, 10.0, 10.0],
                          [10.0, 10.0, 10.0, 10.0, 25.0, 25.0, 25.0],

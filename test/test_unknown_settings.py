@@ -7,9 +7,10 @@ import os
 import numpy as np
 import pytest
 
-from conftest import CONFIG, ros_import
 from ros2_residual_ik import ConfigError, InvalidOptionError, Solver, load_robot
 from ros2_residual_ik.model import config
+
+from conftest import CONFIG, ros_import
 
 PANDA = os.path.join(CONFIG, "panda.yaml")
 UR5_URDF = os.path.join(CONFIG, "urdf", "ur5.urdf")

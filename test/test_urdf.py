@@ -6,7 +6,6 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-from conftest import assert_solution
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -29,6 +28,8 @@ from ros2_residual_ik.model.urdf import (
     parse_urdf,
     robot_to_urdf,
 )
+
+from conftest import assert_solution
 
 # URDFWarnings (defaults taken for what IK does not need) are asserted where they matter.
 pytestmark = pytest.mark.filterwarnings("ignore::ros2_residual_ik.model.urdf.URDFWarning")

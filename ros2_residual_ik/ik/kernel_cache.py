@@ -18,9 +18,9 @@ import hashlib
 import importlib
 import os
 import threading
+from collections.abc import Iterable
 from pathlib import Path
 from types import ModuleType
-from typing import Iterable, Optional, Union
 
 # modules whose kernels call, or are called from, another module's kernels (solver.py's
 # kernels call none, and numba itself invalidates them)
@@ -31,17 +31,17 @@ KERNEL_MODULES = ("ros2_residual_ik.model.kinematics", "ros2_residual_ik.ik.cloc
                   "ros2_residual_ik.ik.steps")
 _STAMP = "kernel-sources.sha256"
 
-Kernels = Iterable[Union[ModuleType, tuple]]
+Kernels = Iterable[ModuleType | tuple]
 
 
-def cache_dir_of(dispatcher) -> Optional[Path]:
+def cache_dir_of(dispatcher) -> Path | None:
     """Where numba caches ``dispatcher``'s compiled code (__pycache__ beside the source,
     or below NUMBA_CACHE_DIR); None when it cannot tell."""
     path = getattr(getattr(dispatcher, "_cache", None), "_cache_path", None)
     return Path(path) if path else None
 
 
-def kernel_files(module: ModuleType) -> tuple[Path, Optional[Path]]:
+def kernel_files(module: ModuleType) -> tuple[Path, Path | None]:
     """(source file, numba's cache folder) of a module with cached kernels: the folder of
     the first kernel the module itself defines (None when it defines none)."""
     source = Path(module.__file__).resolve()

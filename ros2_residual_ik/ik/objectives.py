@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from ..errors import InvalidOptionError
 from ..model import kinematics
 from . import kernel_cache
 from .linalg import cholesky_into
-from ..errors import InvalidOptionError
 
 # eq. 45 of the paper's example: Z = 0.5 M1 + 0.3 M2 + 0.2 M3
 PAPER_WEIGHTS = {"M1": 0.5, "M2": 0.3, "M3": 0.2}

@@ -3,18 +3,18 @@ need beyond the paper (timeout, random restarts, solve modes, position-only IK, 
 import enum
 import time
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
-from ..model import kinematics
-from . import kernel_cache, speed_mode, steps
 from ..errors import IKError, InvalidOptionError, InvalidSeedError, InvalidTargetError, closest
+from ..model import kinematics
+from ..model.robot import Robot
+from ..model.settings import SETTING_NAMES, Settings
+from . import kernel_cache, speed_mode, steps
 from .objectives import Objective, make_objective
 from .residuals import RESIDUALS, ROTVEC, residual
-from ..model.robot import Robot
 from .seeds import seed_table
-from ..model.settings import SETTING_NAMES, Settings
 
 MODES = ("speed", "distance", "objective")
 RESTART_SEEDS = ("table", "random")
@@ -46,9 +46,9 @@ class IKResult:
     position_error: float
     orientation_error: float
     elapsed: float
-    objective: Optional[float] = None
+    objective: float | None = None
     message: str = ""
-    history: Optional[list] = None  # per iteration: (G, step type) of the returned attempt
+    history: list | None = None  # per iteration: (G, step type) of the returned attempt
 
 
 def make_settings(robot: Robot, overrides: dict) -> "Settings":
@@ -582,8 +582,8 @@ class Solver:
                         message=message, history=history)
 
 
-def solve(robot: Robot, target, seed=None, tolerance: Optional[float] = None,
-          timeout: Optional[float] = None, **options: Any) -> IKResult:
+def solve(robot: Robot, target, seed=None, tolerance: float | None = None,
+          timeout: float | None = None, **options: Any) -> IKResult:
     """Inverse kinematics of ``robot`` for the 4x4 ``target`` pose in the base frame, in
     one call: ``Solver(robot, tolerance=..., timeout=..., **options).solve(target, seed)``.
 

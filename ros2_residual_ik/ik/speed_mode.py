@@ -16,8 +16,8 @@ which draws its uniform starts from the same generator (``seed_uniform``,
 import numpy as np
 from numba import njit
 
-from . import steps
 from ..model.kinematics import workspace, wrap_continuous
+from . import steps
 from .clock import monotonic
 from .seeds import NEAREST, nearest, nearest_goes_first
 

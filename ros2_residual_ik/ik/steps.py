@@ -9,8 +9,8 @@ the Newton correction is d = J^+ r (eq. 10 with J = -dr/dq).
 import numpy as np
 from numba import njit
 
-from .clock import monotonic
 from ..model.kinematics import fk_into
+from .clock import monotonic
 from .linalg import cholesky_into, cholesky_solve_in_place
 from .objectives import objective_value
 from .redundancy import partitioned_correction

@@ -6,7 +6,6 @@ maps (``solver:``, ``trajectory:``) are ROS's dotted parameter names.
 import os
 import sys
 from pathlib import Path
-from typing import Optional
 
 import numpy as np
 import yaml
@@ -193,7 +192,7 @@ def read_joint_limits(path) -> dict:
                 warnings.warn(f"{path}: joint {name!r} has {keys[0]} {got[0]:g} with {flag} "
                               "true; ignored (not a usable limit)", stacklevel=2)
                 continue
-            values.update(zip(attrs, got))
+            values.update(zip(attrs, got, strict=False))
         out[str(name)] = values
     return out
 
@@ -266,11 +265,11 @@ def robot_from_parameters(params: dict, base_dir: str = ".") -> Robot:
         for key, attr in LIMIT_ARRAYS:
             if key in params:
                 values = _array(params, key, n, scalar_ok=key.startswith("max_"))
-                for j, v in zip(joints, values):
+                for j, v in zip(joints, values, strict=False):
                     setattr(j, attr, float(v))
         complete(chain)
         offsets = _array(params, "joint_offsets", n, [0.0] * n)
-        for j, off in zip(joints, offsets):
+        for j, off in zip(joints, offsets, strict=False):
             if off:
                 j.origin = j.origin @ joint_transform(j.axis, j.type, off)
     else:
@@ -312,7 +311,7 @@ def known_keys() -> frozenset:
     return ROBOT_KEYS | {f"solver.{k}" for k in SETTING_NAMES} | NODE_KEYS | ROS_KEYS
 
 
-def check_keys(keys, where: Optional[str] = None, spelling=lambda key: key) -> None:
+def check_keys(keys, where: str | None = None, spelling=lambda key: key) -> None:
     """ConfigError for the first of ``keys`` (dotted names) that nobody reads, naming the
     nearest known one as ``spelling`` writes keys (load_robot's keyword form), after
     ``where`` (the file)."""
@@ -330,7 +329,7 @@ def check_keys(keys, where: Optional[str] = None, spelling=lambda key: key) -> N
         raise err
 
 
-def load_robot(path, base_link: Optional[str] = None, tip_link: Optional[str] = None,
+def load_robot(path, base_link: str | None = None, tip_link: str | None = None,
                **overrides) -> Robot:
     """A Robot from a ROS 2 parameter file, or from a URDF file with ``base_link`` and
     ``tip_link``. Keyword ``overrides`` replace parameters (dotted names allowed as

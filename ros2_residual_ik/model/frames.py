@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import bisect
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
 
 import numpy as np
 
@@ -82,7 +82,7 @@ class _Link:
         if cut:
             del self.stamps[:cut], self.translations[:cut], self.rotations[:cut]
 
-    def at(self, t: float, tolerance: float) -> Optional[np.ndarray]:
+    def at(self, t: float, tolerance: float) -> np.ndarray | None:
         """The 4x4 parent <- child at time t; None when t is outside the samples by more
         than ``tolerance``."""
         if self.static:
@@ -178,8 +178,8 @@ class FrameBuffer:
                 raise ValueError(f"the frame tree above {frame!r} has a loop")
         return chain
 
-    def lookup(self, target: str, source: str, time: Optional[float] = None,
-               tolerance: Optional[float] = None) -> np.ndarray:
+    def lookup(self, target: str, source: str, time: float | None = None,
+               tolerance: float | None = None) -> np.ndarray:
         """The 4x4 pose of ``source`` in ``target`` (so p_target = T @ p_source) at
         ``time`` [s], or at the latest common time when ``time`` is None; ``tolerance``
         overrides the buffer's for this lookup. Raises

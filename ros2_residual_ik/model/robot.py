@@ -1,11 +1,10 @@
 """The robot model: a serial chain of revolute, continuous and prismatic joints."""
 from dataclasses import dataclass, field
-from typing import Optional
 
 import numpy as np
 
-from . import kinematics
 from ..errors import ConfigError, EmptyChainError, InvalidSeedError
+from . import kinematics
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic")
 # A joint without a published jerk limit gets max_jerk = this x max_acceleration [1/s]:
@@ -82,7 +81,7 @@ class Joint:
     upper: float = np.pi
     max_velocity: float = 1.0
     max_acceleration: float = 1.0
-    max_jerk: Optional[float] = None   # None: JERK_PER_ACCELERATION * max_acceleration
+    max_jerk: float | None = None   # None: JERK_PER_ACCELERATION * max_acceleration
 
 
 class Robot:
@@ -91,9 +90,9 @@ class Robot:
     ``tip`` is the fixed transform from the last joint's moving frame to the tip frame.
     """
 
-    def __init__(self, joints: list[Joint], tip: Optional[np.ndarray] = None,
+    def __init__(self, joints: list[Joint], tip: np.ndarray | None = None,
                  name: str = "robot", base_frame: str = "base_link", tip_frame: str = "tool0",
-                 solver_settings: Optional[dict] = None, source: Optional[str] = None):
+                 solver_settings: dict | None = None, source: str | None = None):
         if len(joints) == 0:
             raise EmptyChainError("the kinematic chain has no movable joint", "joint_names")
         names = [j.name for j in joints]

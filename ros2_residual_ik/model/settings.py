@@ -3,7 +3,7 @@ and a robot file's ``solver:`` map may set, with the defaults. The robot model r
 names to refuse an unknown key of a robot file; what the values mean, and which are
 valid, is the solver's (``solver.validate``)."""
 from dataclasses import dataclass, fields
-from typing import Any, Optional
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -13,7 +13,7 @@ class Settings:
 
     tolerance: float = 1e-5           # position [m] and orientation [rad] error bound
     timeout: float = 0.005            # wall-clock budget [s], restarts included
-    epsilon: Optional[float] = None   # eq. 41 threshold on G; None: tolerance^2
+    epsilon: float | None = None   # eq. 41 threshold on G; None: tolerance^2
     residual: str = "rotvec"          # rotvec (best measured) | xyz (eq. 7) | euler (eq. 5)
     #                                   | ypr (eq. 6)
     jacobian: str = "analytic"        # Appendix I | numeric | broyden (eqs. 12-14)
@@ -25,9 +25,9 @@ class Settings:
     limit_strategy: str = "shrink"    # Step 6 step reduction | clamp to the nearest limit
     mode: str = "speed"               # speed | distance | objective
     position_only: bool = False
-    weights: Optional[tuple] = None   # per-axis weights of r (x, y, z, rx, ry, rz), in the
+    weights: tuple | None = None   # per-axis weights of r (x, y, z, rx, ry, rz), in the
     #                                   end-effector frame; 0 leaves that axis out
-    tolerances: Optional[tuple] = None  # per-axis bounds on |r_i| (end-effector frame)
+    tolerances: tuple | None = None  # per-axis bounds on |r_i| (end-effector frame)
     dstep: float = 1e-5               # smallest trust radius (eq. 40)
     dmax: float = 20.0                # largest trust radius
     beta: float = 0.5                 # radius / lambda reduction factor (eq. 40)
@@ -42,7 +42,7 @@ class Settings:
     restart_seeds: str = "table"      # table: the sampled poses nearest the target first
     #                                   (seeds.py), then random | random: random only
     max_restarts: int = -1            # -1: as many as the timeout allows
-    random_seed: Optional[int] = None
+    random_seed: int | None = None
     seed_limit_tolerance: float = 1e-3  # seeds this close outside the limits are clipped
     history: bool = False
 

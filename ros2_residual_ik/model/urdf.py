@@ -471,7 +471,8 @@ def robot_to_urdf(robot, name=None, effort=0.0):
     root.append(ET.Comment(
         " Written by ros2_residual_ik.model.urdf.robot_to_urdf. Acceleration limits (not "
         "expressible in URDF): " + ", ".join(f"{j.name}={float(a)!r}" for j, a in
-                                             zip(robot.joints, robot.max_acceleration))
+                                             zip(robot.joints, robot.max_acceleration,
+                                                 strict=False))
         + " "))
     for link in [base] + link_names + [tip]:
         ET.SubElement(root, "link", name=link)

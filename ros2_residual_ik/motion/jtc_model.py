@@ -19,8 +19,8 @@ The rules it follows:
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Optional, Sequence
 
 import numpy as np
 
@@ -63,8 +63,8 @@ class Message:
     stamp: int                         # header.stamp [ns]; 0: start at the first sample
     times: np.ndarray                  # time_from_start (K,) [ns], integers
     positions: np.ndarray              # (K, n)
-    velocities: Optional[np.ndarray]   # (K, n) or None
-    accelerations: Optional[np.ndarray]
+    velocities: np.ndarray | None   # (K, n) or None
+    accelerations: np.ndarray | None
 
 
 class JointTrajectoryControllerModel:
@@ -79,10 +79,10 @@ class JointTrajectoryControllerModel:
         self.allow_nonzero_end_velocity = allow_nonzero_velocity_at_trajectory_end
         self.command = MotionState.at_rest(initial_position)
         self.measured = self.command          # mock hardware: the last command
-        self._pending: Optional[Message] = None
-        self._active: Optional[Message] = None
+        self._pending: Message | None = None
+        self._active: Message | None = None
         self._start = 0
-        self._before: Optional[tuple] = None  # (time, state, has acceleration)
+        self._before: tuple | None = None  # (time, state, has acceleration)
         self.rejected = 0
 
     def receive(self, msg: Message, now: float) -> None:

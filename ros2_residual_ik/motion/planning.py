@@ -4,14 +4,21 @@ of what was last sent to the controller."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Union
 
 import numpy as np
 
 from ..errors import IKError
 from ..ik.solver import IKResult, Solver
-from .trajectory import (MotionLimits, MotionState, Trajectory, TrajectoryError,
-                         brake_motion, cartesian_waypoints, joint_motion, path_motion)
+from .trajectory import (
+    MotionLimits,
+    MotionState,
+    Trajectory,
+    TrajectoryError,
+    brake_motion,
+    cartesian_waypoints,
+    joint_motion,
+    path_motion,
+)
 
 POINTS = ("boundaries", "sampled")
 
@@ -54,8 +61,8 @@ def motion_limits(robot, settings: PlanningSettings) -> MotionLimits:
                            robot.max_jerk * settings.jerk_scaling)
 
 
-def plan_motion(solver: Solver, start: Union[MotionState, np.ndarray], target: np.ndarray,
-                settings: PlanningSettings, goal: Optional[np.ndarray] = None,
+def plan_motion(solver: Solver, start: MotionState | np.ndarray, target: np.ndarray,
+                settings: PlanningSettings, goal: np.ndarray | None = None,
                 **solve_options) -> Plan:
     """A motion from ``start`` (a joint vector at rest, or any MotionState) to the 4x4
     ``target`` pose, within the robot's velocity, acceleration and jerk limits.
@@ -138,8 +145,8 @@ class CommandTimeline:
     replacement."""
 
     def __init__(self) -> None:
-        self.start: Optional[int] = None
-        self.trajectory: Optional[Trajectory] = None
+        self.start: int | None = None
+        self.trajectory: Trajectory | None = None
 
     def clear(self) -> None:
         self.start = self.trajectory = None
@@ -150,7 +157,7 @@ class CommandTimeline:
     def running(self, t: int) -> bool:
         return self.trajectory is not None and self._offset(t) < self.trajectory.duration
 
-    def state_at(self, t: int) -> Optional[MotionState]:
+    def state_at(self, t: int) -> MotionState | None:
         """The commanded state at clock time ``t`` [ns] (at rest on the goal after the
         end); None before anything was sent."""
         if self.trajectory is None:

@@ -14,10 +14,18 @@ import math
 
 import numpy as np
 
-from ..oracle import check_solution, limit_excess, pose_matrix
 from ..ik.solver import MODES, Settings
-from .codes import (DOCUMENTED_CODES, FRAME_TRANSFORM_FAILURE, INVALID_GOAL_CONSTRAINTS,
-                    INVALID_ROBOT_STATE, NO_IK_SOLUTION, PLANNING_FAILED, SUCCESS, TIMED_OUT)
+from ..oracle import check_solution, limit_excess, pose_matrix
+from .codes import (
+    DOCUMENTED_CODES,
+    FRAME_TRANSFORM_FAILURE,
+    INVALID_GOAL_CONSTRAINTS,
+    INVALID_ROBOT_STATE,
+    NO_IK_SOLUTION,
+    PLANNING_FAILED,
+    SUCCESS,
+    TIMED_OUT,
+)
 from .guard import LIMIT_SLACK, RATE_SLACK, ROUNDING
 from .parameters import SPECS
 
@@ -79,7 +87,7 @@ def _seed_defective(ctx, seed) -> bool:
             return True
         if set(names) != set(robot.joint_names):
             return True
-        by_name = dict(zip(names, positions))
+        by_name = dict(zip(names, positions, strict=False))
         q = [by_name[n] for n in robot.joint_names]
     if not _finite(q):
         return True

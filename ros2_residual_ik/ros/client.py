@@ -27,9 +27,9 @@ import sys
 import time
 from pathlib import Path
 
+from ..errors import ConfigError
 from ..ik import paper
 from ..model.config import find_robot_config, load_robot
-from ..errors import ConfigError
 from ..model.parsing import parse_joint_names, parse_numbers, parse_pose
 from ..model.transforms import matrix_to_pose
 

@@ -2,7 +2,7 @@
 seed, Trajectory -> JointTrajectory, 4x4 -> PoseStamped, and durations."""
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -12,8 +12,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..errors import ConfigError, InvalidSeedError, InvalidTargetError
 from ..model.robot import Robot
-from ..motion.trajectory import Trajectory
 from ..model.transforms import matrix_to_pose, normalize_quaternion, pose_to_matrix
+from ..motion.trajectory import Trajectory
 
 
 def matrix_from_pose(pose: Pose) -> tuple[np.ndarray, str]:
@@ -72,7 +72,7 @@ def name_list(names: Sequence[str], most: int = 5) -> str:
         if len(names) > most else f"[{shown}]"
 
 
-def joint_state_size_error(js: JointState, limit: int) -> Optional[str]:
+def joint_state_size_error(js: JointState, limit: int) -> str | None:
     """Why a JointState carries more than ``limit`` entries in one of its arrays, or None."""
     sizes = {"name": len(js.name), "position": len(js.position),
              "velocity": len(js.velocity), "effort": len(js.effort)}
@@ -84,7 +84,7 @@ def joint_state_size_error(js: JointState, limit: int) -> Optional[str]:
 
 
 def seed_from_joint_state(robot: Robot, js: JointState,
-                          max_length: Optional[int] = None) -> np.ndarray:
+                          max_length: int | None = None) -> np.ndarray:
     """The seed of a request: positions by name (any order) or, without names, in the
     robot's joint order. Raises InvalidSeedError naming what is wrong; a seed with more
     than ``max_length`` entries in any array is refused before it is looked at."""
@@ -114,7 +114,7 @@ def seed_from_joint_state(robot: Robot, js: JointState,
         if missing:
             raise InvalidSeedError(f"seed lacks joints {missing}")
         q = np.empty(robot.n)
-        for n, v in zip(names, positions):
+        for n, v in zip(names, positions, strict=False):
             q[index[n]] = v
     if not np.all(np.isfinite(q)):
         raise InvalidSeedError("seed contains NaN or inf")
@@ -174,7 +174,7 @@ def seconds_from_time(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def stamp_seconds(stamp) -> Optional[float]:
+def stamp_seconds(stamp) -> float | None:
     """A header stamp in seconds, or None for a zero stamp ("now")."""
     if not (stamp.sec or stamp.nanosec):
         return None

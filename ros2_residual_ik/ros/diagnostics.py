@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Optional
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -81,7 +80,7 @@ def joint_state_level(age: float, missing: list, t: Thresholds) -> tuple[bytes, 
     return OK, f"{age:.3f} s old"
 
 
-def teleop_level(delta: dict, lag: Optional[float], t: Thresholds) -> tuple[bytes, str]:
+def teleop_level(delta: dict, lag: float | None, t: Thresholds) -> tuple[bytes, str]:
     received = delta.get("targets_received", 0)
     solved = delta.get("targets_solved", 0)
     stale = delta.get("targets_stale", 0)
@@ -140,7 +139,7 @@ class Reporter:
         self._last_counts: dict = {}
 
     def report(self, *, stamp, hardware_id: str, robot, window: Window, stats: dict,
-               joint_state: tuple, lag: Optional[float], thresholds: Thresholds,
+               joint_state: tuple, lag: float | None, thresholds: Thresholds,
                frames: dict) -> DiagnosticArray:
         delta = {k: stats.get(k, 0) - self._last_counts.get(k, 0) for k in self.TELEOP_COUNTERS}
         self._last_counts = {k: stats.get(k, 0) for k in self.TELEOP_COUNTERS}

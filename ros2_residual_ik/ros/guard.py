@@ -13,14 +13,14 @@ wrong SUCCESS.
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from ..errors import IKError
-from ..oracle import limit_excess, pose_matrix_fast, rotation_angle
-from ..model.robot import Robot
 from ..ik.solver import Settings
+from ..model.robot import Robot
+from ..oracle import limit_excess, pose_matrix_fast, rotation_angle
 from .codes import FAILURE, INVALID_ROBOT_STATE, RequestError
 from .conversions import shorten
 
@@ -76,7 +76,7 @@ def request_target(pose, frame_pose: np.ndarray) -> np.ndarray:
     return frame_pose @ T
 
 
-def tolerances(settings: Settings) -> tuple[float, Optional[float]]:
+def tolerances(settings: Settings) -> tuple[float, float | None]:
     """(position [m], orientation [rad] or None for position-only) bounds that a converged
     answer meets with these solver settings. With per-axis ``tolerances`` the bound is the
     norm of the axes' bounds (an axis with zero weight or an infinite bound is free)."""
@@ -96,8 +96,8 @@ def tolerances(settings: Settings) -> tuple[float, Optional[float]]:
 
 def check_answer(robot: Robot, settings: Settings, pose, frame_pose: np.ndarray,
                  goal: Sequence[float],
-                 trajectory_positions: Optional[np.ndarray] = None,
-                 bound: Optional[float] = None, trajectory_velocities=None,
+                 trajectory_positions: np.ndarray | None = None,
+                 bound: float | None = None, trajectory_velocities=None,
                  trajectory_accelerations=None) -> None:
     """Raise AnswerRejected unless FK of ``goal`` reaches the request's own ``pose`` (a
     geometry_msgs/Pose in the frame whose base-frame pose is ``frame_pose``) within the
@@ -177,7 +177,7 @@ class AnswerGuard:
     def cleanup(self) -> None:
         self.frames = {}
 
-    def frame_pose(self, robot: Robot, msg, looked_up: Optional[np.ndarray]) -> np.ndarray:
+    def frame_pose(self, robot: Robot, msg, looked_up: np.ndarray | None) -> np.ndarray:
         """The pose in the base frame of the request's frame: the guard's own table for
         the base and the fixed frames; for a tf frame, the transform the request was
         solved with (tf is the source for those)."""
@@ -191,8 +191,8 @@ class AnswerGuard:
         raise AnswerRejected(f"frame {shorten(frame)} is unknown to the guard")
 
     def verify(self, settings: Settings, robot: Robot, msg, goal,
-               frame_pose: Optional[np.ndarray], trajectory=None,
-               bound: Optional[float] = None) -> None:
+               frame_pose: np.ndarray | None, trajectory=None,
+               bound: float | None = None) -> None:
         """Raise RequestError unless the answer ``goal`` (and ``trajectory``) to the
         PoseStamped ``msg`` passes; ``bound`` replaces the solver's tolerance for an
         approximate teleop goal."""

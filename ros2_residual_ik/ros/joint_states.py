@@ -10,8 +10,8 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from ..errors import InvalidSeedError
-from ..model.robot import Robot
 from ..ik.solver import check_seed
+from ..model.robot import Robot
 from ..motion.trajectory import MotionState
 from .codes import INVALID_ROBOT_STATE, RequestError
 from .component import Component
@@ -52,7 +52,7 @@ class JointStateCache:
         with_velocity = len(velocities) == len(names)
         hit = 0
         with self.lock:
-            for k, (name, value) in enumerate(zip(names, positions)):
+            for k, (name, value) in enumerate(zip(names, positions, strict=False)):
                 i = self.index.get(name)
                 if i is not None and math.isfinite(value):
                     self.q[i] = value

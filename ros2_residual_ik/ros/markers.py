@@ -4,8 +4,6 @@ error code. Every marker is in the robot's base frame, in namespace ``residual_i
 is replaced by the next answer's."""
 from __future__ import annotations
 
-from typing import Optional
-
 import numpy as np
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
@@ -36,8 +34,8 @@ def _set_pose(marker: Marker, T: np.ndarray) -> None:
     o.x, o.y, o.z, o.w = (float(v) for v in quat)
 
 
-def answer_markers(frame: str, stamp, code: int, label: str, target: Optional[np.ndarray],
-                   reached: Optional[np.ndarray], scale: float = 0.1) -> MarkerArray:
+def answer_markers(frame: str, stamp, code: int, label: str, target: np.ndarray | None,
+                   reached: np.ndarray | None, scale: float = 0.1) -> MarkerArray:
     """Markers of one answer. ``target`` and ``reached`` are 4x4 poses in ``frame`` (None
     when unknown: that marker is deleted). The arrows point along each pose's x axis."""
     out = MarkerArray()

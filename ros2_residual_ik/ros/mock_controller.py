@@ -22,7 +22,6 @@ import sys
 import threading
 from collections import deque
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 import rclpy
@@ -32,8 +31,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..model.config import find_robot_config, load_robot
 from ..errors import ConfigError
+from ..model.config import find_robot_config, load_robot
 from ..motion.jtc_model import JointTrajectoryControllerModel, Message, TrajectoryRejected
 from . import parameters
 
@@ -128,7 +127,7 @@ class MockJointTrajectoryController(Node):
         self._moving = False
         self._motions = 0
         self.received = 0
-        self._logged: Optional[Report] = None   # the last report logged, and when [ns]
+        self._logged: Report | None = None   # the last report logged, and when [ns]
         self._logged_at = 0
         self._report_period = int(float(values["report_period"]) * 1e9)
         if self._report_period > 0:
@@ -150,7 +149,7 @@ class MockJointTrajectoryController(Node):
             self.rejected += 1
             self.get_logger().warning(f"trajectory rejected: {exc}")
 
-    def _update(self, now: Optional[int] = None) -> None:
+    def _update(self, now: int | None = None) -> None:
         now = self._now() if now is None else now
         with self._lock:
             c = self.model.update(now)
@@ -174,7 +173,7 @@ class MockJointTrajectoryController(Node):
         return Report(self.received, self.rejected, self._moving, self._motions,
                       tuple(round(float(x), 3) for x in self._peak))
 
-    def _check_report(self, now: Optional[int] = None) -> Optional[str]:
+    def _check_report(self, now: int | None = None) -> str | None:
         """Log the report if it is not the last one logged: at once when a motion started
         or ended, else once ``report_period`` has passed since the last line. Returns the
         line logged, or None."""

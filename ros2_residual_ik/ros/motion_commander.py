@@ -7,8 +7,8 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from trajectory_msgs.msg import JointTrajectory
 
-from ..motion.planning import CommandTimeline, plan_motion
 from ..ik.solver import Solver
+from ..motion.planning import CommandTimeline, plan_motion
 from ..motion.trajectory import MotionState
 from .codes import RequestError
 from .component import Component

@@ -10,38 +10,39 @@ them) and checks every runtime update here, in ``check_update``. Robot-model par
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import Any, Callable, Optional
+from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
-from ..motion.planning import POINTS, PlanningSettings
 from ..model.settings import SETTING_NAMES, Settings
+from ..motion.planning import POINTS, PlanningSettings
 
-Check = Callable[[Any], Optional[str]]
+Check = Callable[[Any], str | None]
 
 
 def _number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def positive(v) -> Optional[str]:
+def positive(v) -> str | None:
     return None if _number(v) and v > 0 else f"must be a positive number, got {v!r}"
 
 
-def non_negative(v) -> Optional[str]:
+def non_negative(v) -> str | None:
     return None if _number(v) and v >= 0 else f"must be a number >= 0, got {v!r}"
 
 
-def fraction(v) -> Optional[str]:
+def fraction(v) -> str | None:
     return None if _number(v) and 0 < v <= 1 else f"must lie in (0, 1], got {v!r}"
 
 
-def boolean(v) -> Optional[str]:
+def boolean(v) -> str | None:
     return None if isinstance(v, bool) else f"must be true or false, got {v!r}"
 
 
-def count(v) -> Optional[str]:
+def count(v) -> str | None:
     return None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 \
         else f"must be an integer >= 1, got {v!r}"
 
@@ -49,30 +50,30 @@ def count(v) -> Optional[str]:
 def count_up_to(limit: int) -> Check:
     """An integer in [1, limit]: the bounds on what a message or a setting may make the
     node allocate."""
-    def check(v) -> Optional[str]:
+    def check(v) -> str | None:
         return None if isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= limit \
             else f"must be an integer in [1, {limit}], got {v!r}"
     check.constraint = f"integer in [1, {limit}]"
     return check
 
 
-def period(v) -> Optional[str]:
+def period(v) -> str | None:
     """A trajectory sample period: at least 1 ms (a 1 kHz controller), so that one motion
     cannot ask for millions of points."""
     return None if _number(v) and 1e-3 <= v <= 1.0 else \
         f"must lie in [0.001, 1] s, got {v!r}"
 
 
-def text(v) -> Optional[str]:
+def text(v) -> str | None:
     return None if isinstance(v, str) else f"must be a string, got {v!r}"
 
 
-def anything(v) -> Optional[str]:
+def anything(v) -> str | None:
     return None
 
 
 def one_of(*choices) -> Check:
-    def check(v) -> Optional[str]:
+    def check(v) -> str | None:
         return None if v in choices else f"must be one of {', '.join(choices)}, got {v!r}"
     return check
 
@@ -234,7 +235,7 @@ def robot_model_descriptor(name: str) -> ParameterDescriptor:
                                description="robot model, read at start-up")
 
 
-def check_update(name: str, value: Any) -> Optional[str]:
+def check_update(name: str, value: Any) -> str | None:
     """Why a runtime change of ``name`` to ``value`` is refused, or None if it may be
     applied. Solver settings are further checked by building a Solver with them."""
     spec = SPECS.get(name)

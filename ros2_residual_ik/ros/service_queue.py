@@ -15,8 +15,9 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from typing import Any
 
 
 @dataclass
@@ -55,7 +56,7 @@ class ServiceQueue:
         for t in self._threads:
             t.start()
 
-    def submit(self, job: Job) -> Optional[str]:
+    def submit(self, job: Job) -> str | None:
         """Queue ``job``; None, or the reason it was refused (then the caller answers it:
         ``shed`` is not called for a refused job)."""
         with self._cond:
@@ -111,7 +112,7 @@ class ServiceQueue:
                 self._cond.wait(max(0.0, end - time.monotonic()))
             return self._busy == 0
 
-    def _take(self) -> Optional[Job]:
+    def _take(self) -> Job | None:
         """The next job for a worker, waiting for one; None when closed."""
         with self._cond:
             while not self._queue and not self._closed:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -20,8 +20,17 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..errors import IKError
 from ..ik.solver import MODES
-from .codes import (FAILURE, INVALID_GOAL_CONSTRAINTS, INVALID_ROBOT_STATE, NO_IK_SOLUTION,
-                    SUCCESS, TIMED_OUT, RequestError, SolveIK, request_error)
+from .codes import (
+    FAILURE,
+    INVALID_GOAL_CONSTRAINTS,
+    INVALID_ROBOT_STATE,
+    NO_IK_SOLUTION,
+    SUCCESS,
+    TIMED_OUT,
+    RequestError,
+    SolveIK,
+    request_error,
+)
 from .component import Component
 from .conversions import joint_state_size_error, seed_from_joint_state, shorten
 from .joint_states import start_state

@@ -12,10 +12,10 @@ from pathlib import Path
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from ..model.config import config_dirs, robot_from_parameters
 from ..errors import ConfigError, InvalidOptionError
-from ..model.robot import Robot
 from ..ik.solver import Solver
+from ..model.config import config_dirs, robot_from_parameters
+from ..model.robot import Robot
 from ..model.urdf import URDFWarning
 from . import parameters
 from .component import Component

@@ -9,8 +9,7 @@ from ..model.frames import FrameTransformError
 from ..model.robot import Robot
 from .codes import FRAME_TRANSFORM_FAILURE, RequestError
 from .component import Component
-from .conversions import (fixed_frames_from_parameters, matrix_from_pose, shorten,
-                          stamp_seconds)
+from .conversions import fixed_frames_from_parameters, matrix_from_pose, shorten, stamp_seconds
 from .tf import create_transforms
 
 

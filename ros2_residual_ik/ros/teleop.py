@@ -13,8 +13,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from ..errors import IKError
-from .codes import (FAILURE, NO_IK_SOLUTION, PLANNING_FAILED, SUCCESS, RequestError,
-                    request_error)
+from .codes import FAILURE, NO_IK_SOLUTION, PLANNING_FAILED, SUCCESS, RequestError, request_error
 from .component import Component
 from .conversions import stamp_seconds
 

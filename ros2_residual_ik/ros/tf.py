@@ -11,14 +11,17 @@ FrameTransformError subclasses.
 """
 from __future__ import annotations
 
-from typing import Optional
-
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..model.frames import (DisconnectedFramesError, ExtrapolationError, FrameBuffer,
-                            FrameTransformError, UnknownFrameError)
+from ..model.frames import (
+    DisconnectedFramesError,
+    ExtrapolationError,
+    FrameBuffer,
+    FrameTransformError,
+    UnknownFrameError,
+)
 from ..model.transforms import pose_to_matrix
 
 # tf2_ros's listener profiles (tf2_ros/qos.py)
@@ -63,7 +66,7 @@ class TopicTransforms:
                     f"{'/tf_static' if static else '/tf'}: transform ignored: {exc}",
                     throttle_duration_sec=5.0)
 
-    def lookup(self, target: str, source: str, time: Optional[float],
+    def lookup(self, target: str, source: str, time: float | None,
                tolerance: float) -> np.ndarray:
         return self.buffer.lookup(target, source, time, tolerance)
 
@@ -91,14 +94,14 @@ class Tf2RosTransforms:
         self.listener = tf2_ros.TransformListener(self.buffer, node, spin_thread=False)
         self.messages = 0
 
-    def _time(self, seconds: Optional[float]):
+    def _time(self, seconds: float | None):
         from rclpy.time import Time
         if seconds is None:
             return Time(clock_type=self._node.get_clock().clock_type)
         return Time(nanoseconds=int(round(seconds * 1e9)),
                     clock_type=self._node.get_clock().clock_type)
 
-    def lookup(self, target: str, source: str, time: Optional[float],
+    def lookup(self, target: str, source: str, time: float | None,
                tolerance: float) -> np.ndarray:
         tf2 = self._tf2
         try:

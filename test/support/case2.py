@@ -3,8 +3,8 @@ inspect the compiled step: redundancy.partitioned_correction and the column choi
 redundancy.step_problem on one Jacobian and residual."""
 import numpy as np
 
-from ros2_residual_ik.model import kinematics
 from ros2_residual_ik.ik.redundancy import partitioned_correction, step_problem
+from ros2_residual_ik.model import kinematics
 
 
 def case2_correction(robot, J, r, q, q_start, objective, box: float = 20.0):

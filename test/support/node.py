@@ -9,6 +9,7 @@ import threading
 import time
 
 import numpy as np
+
 from conftest import ROOT, ros_import
 
 rclpy = ros_import("rclpy")
