@@ -10,12 +10,11 @@ trajectory with knots at the phase boundaries carries a Ruckig profile exactly.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 from ruckig import ControlInterface, InputParameter, Result, Ruckig
-from scipy.interpolate import CubicSpline
 from ruckig import Trajectory as RuckigTrajectory
+from scipy.interpolate import CubicSpline
 
 from ..model.transforms import matrix_to_quaternion, quaternion_to_matrix, slerp
 
@@ -56,7 +55,7 @@ class MotionLimits:
     jerk: np.ndarray
 
     @classmethod
-    def of(cls, n: int, velocity, acceleration, jerk) -> "MotionLimits":
+    def of(cls, n: int, velocity, acceleration, jerk) -> MotionLimits:
         arrays = []
         for name, value in (("velocity", velocity), ("acceleration", acceleration),
                             ("jerk", jerk)):
@@ -77,7 +76,7 @@ class MotionState:
     acceleration: np.ndarray
 
     @classmethod
-    def at_rest(cls, q) -> "MotionState":
+    def at_rest(cls, q) -> MotionState:
         q = np.array(q, dtype=float).reshape(-1)
         return cls(q, np.zeros_like(q), np.zeros_like(q))
 
@@ -138,7 +137,7 @@ class Trajectory:
                           self.accelerations[k + 1], t - times[k])
         return MotionState(p, v, a)
 
-    def window(self, t0: float, t1: float) -> "Trajectory":
+    def window(self, t0: float, t1: float) -> Trajectory:
         """The part from ``t0`` to ``t1`` (the knots inside, exact states at both ends),
         with time starting at 0."""
         inside = np.flatnonzero((self.times > t0 + KNOT_MERGE)
@@ -149,7 +148,7 @@ class Trajectory:
         return _from_states(on_nanoseconds(np.array(times) - t0),
                             [self.at(t) for t in times])
 
-    def then(self, other: "Trajectory") -> "Trajectory":
+    def then(self, other: Trajectory) -> Trajectory:
         """This trajectory followed by ``other``, whose first knot is this one's last."""
         return Trajectory(on_nanoseconds(np.concatenate([self.times,
                                                          self.duration + other.times[1:]])),
@@ -157,7 +156,7 @@ class Trajectory:
                           np.vstack([self.velocities, other.velocities[1:]]),
                           np.vstack([self.accelerations, other.accelerations[1:]]))
 
-    def sampled(self, period: float) -> "Trajectory":
+    def sampled(self, period: float) -> Trajectory:
         """The same motion with knots every ``period`` (and at the end)."""
         t = sample_times(self.duration, period)
         return _from_states(t, [self.at(float(x)) for x in t])
@@ -190,9 +189,11 @@ def sample_times(duration: float, sample_period: float) -> np.ndarray:
 
 
 def _ruckig(start: MotionState, limits: MotionLimits, goal=None,
-            minimum_duration: Optional[float] = None) -> RuckigTrajectory:
+            minimum_duration: float | None = None,
+            goal_velocity=None) -> RuckigTrajectory:
     """Ruckig's time-optimal, jerk-limited, synchronised motion from ``start`` to ``goal``
-    at rest (``goal`` None: to rest wherever the stop ends, Ruckig's velocity interface)."""
+    at rest, or moving at ``goal_velocity`` (``goal`` None: to rest wherever the stop
+    ends, Ruckig's velocity interface)."""
     n = start.position.size
     inp = InputParameter(n)
     inp.current_position = start.position.tolist()
@@ -203,7 +204,8 @@ def _ruckig(start: MotionState, limits: MotionLimits, goal=None,
         inp.target_position = start.position.tolist()
     else:
         inp.target_position = np.asarray(goal, dtype=float).tolist()
-    inp.target_velocity = [0.0] * n
+    inp.target_velocity = [0.0] * n if goal_velocity is None else \
+        np.asarray(goal_velocity, dtype=float).tolist()
     inp.target_acceleration = [0.0] * n
     inp.max_velocity = limits.velocity.tolist()
     inp.max_acceleration = limits.acceleration.tolist()
@@ -240,7 +242,8 @@ def _phase_boundaries(traj: RuckigTrajectory, n: int) -> np.ndarray:
     parts = np.maximum(1, np.ceil(np.diff(times) / MAX_SEGMENT).astype(int))
     if np.any(parts > 1):
         times = np.concatenate([np.linspace(a, b, k, endpoint=False)
-                                for a, b, k in zip(times[:-1], times[1:], parts)] + [[end]])
+                                for a, b, k in zip(times[:-1], times[1:], parts,
+                                                   strict=False)] + [[end]])
         times = on_nanoseconds(times)
     return times
 
@@ -252,7 +255,7 @@ def _knots(traj: RuckigTrajectory, times: np.ndarray) -> Trajectory:
 
 
 def joint_motion(start: MotionState, goal, limits: MotionLimits,
-                 minimum_duration: Optional[float] = None) -> Trajectory:
+                 minimum_duration: float | None = None) -> Trajectory:
     """Time-optimal, jerk-limited motion from ``start`` (any state) to ``goal`` at rest,
     every joint synchronised to the same end, knots at the phase boundaries. It ends at
     rest where Ruckig ends, within its float error (~1e-9) of ``goal``: moving the last
@@ -271,6 +274,15 @@ def joint_motion(start: MotionState, goal, limits: MotionLimits,
     out.velocities[-1] = 0.0
     out.accelerations[-1] = 0.0
     return out
+
+
+def motion_to_state(start: MotionState, goal: MotionState, limits: MotionLimits,
+                    minimum_duration: float | None = None) -> Trajectory:
+    """Ruckig's time-optimal, jerk-limited motion from ``start`` to ``goal``'s position
+    and velocity (acceleration zero), taking at least ``minimum_duration``; knots at the
+    phase boundaries. It ends moving: a message needs a stop after it."""
+    traj = _ruckig(start, limits, goal.position, minimum_duration, goal.velocity)
+    return _knots(traj, _phase_boundaries(traj, start.position.size))
 
 
 def brake_motion(start: MotionState, limits: MotionLimits) -> Trajectory:
@@ -343,7 +355,8 @@ def path_motion(waypoints, limits: MotionLimits, sample_period: float = 0.01) ->
                                     on_nanoseconds([t for t in crossings if t is not None])]))
     times = times[np.concatenate([[True], np.diff(times) > KNOT_MERGE])]
     times[-1] = end
-    s, s1, s2 = (np.array(x)[:, 0] for x in zip(*(path.at_time(float(x)) for x in times)))
+    s, s1, s2 = (np.array(x)[:, 0]
+                 for x in zip(*(path.at_time(float(x)) for x in times), strict=False))
     if spline is None:
         d = (W[1] - W[0]) / knots[-1]
         pos, vel, acc = W[0] + np.outer(s, d), np.outer(s1, d), np.outer(s2, d)

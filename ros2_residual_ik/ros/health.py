@@ -23,7 +23,8 @@ COUNTERS = ("service_calls", "service_answered", "service_succeeded", "service_b
             "service_late", "service_in_node_max_ms", "guard_rejections",
             "targets_received", "targets_solved", "targets_superseded", "targets_stale",
             "targets_failed", "targets_unreachable", "targets_branch_jump",
-            "targets_approximate", "trajectories_published", "joint_states_refused")
+            "targets_approximate", "targets_held", "targets_far", "trajectories_published",
+            "joint_states_refused")
 
 
 class Counters:
@@ -51,7 +52,7 @@ class Health(Component):
     from activate) from the counters and the other components' state."""
 
     def __init__(self, node, clock, settings, counters: Counters, slot, joint_states,
-                 frames, callback_group=None):
+                 frames, commander, callback_group=None):
         super().__init__(node)
         self._clock = clock
         self._settings = settings
@@ -59,6 +60,7 @@ class Health(Component):
         self._slot = slot
         self._joint_states = joint_states
         self._frames = frames
+        self._commander = commander
         self._group = callback_group
         self._answers = deque(maxlen=100_000)   # (error code, solve time) of a period
         self._answers_lock = threading.Lock()
@@ -126,7 +128,8 @@ class Health(Component):
             stamp=self._clock.stamp(),
             hardware_id=s.diagnostics.hardware_id or (robot.name if robot else ""),
             robot=robot, window=window, stats=self.stats(), joint_state=(age, missing),
-            lag=self.last_target_lag, thresholds=thresholds, frames=self._frames.describe())
+            lag=self.last_target_lag, thresholds=thresholds, frames=self._frames.describe(),
+            motion=self._commander.describe())
 
     def publish_diagnostics(self) -> None:
         self._diagnostics_pub.publish(self.diagnostics_message())

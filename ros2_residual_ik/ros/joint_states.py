@@ -15,7 +15,7 @@ from ..model.robot import Robot
 from ..motion.trajectory import MotionState
 from .codes import INVALID_ROBOT_STATE, RequestError
 from .component import Component
-from .conversions import joint_state_size_error
+from .conversions import joint_state_size_error, stamp_seconds
 
 
 def start_state(robot: Robot, q: np.ndarray, tolerance: float) -> np.ndarray:
@@ -90,6 +90,7 @@ class JointStateMonitor(Component):
         self.cache: JointStateCache | None = None
         self._last_message = None          # clock seconds of the last message
         self._stale = False
+        self.on_link_delay: list = []      # callbacks of the stamp-to-receipt delay [s]
 
     def configure(self) -> None:
         self._keep(self._node.create_subscription(
@@ -136,6 +137,12 @@ class JointStateMonitor(Component):
                 f"joint_states message with {len(msg.name)} names and {len(msg.position)} "
                 "positions ignored", throttle_duration_sec=5.0)
             return
+        stamp = stamp_seconds(msg.header.stamp)
+        if stamp is not None and self.on_link_delay:
+            delay = self._clock.now_ns() * 1e-9 - stamp
+            if 0.0 <= delay < 1.0:       # else another clock: no delay to read
+                for callback in self.on_link_delay:
+                    callback(delay)
         if self._stale:
             self._stale = False
             gap = "" if self._last_message is None else \
