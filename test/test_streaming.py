@@ -10,7 +10,12 @@ from ros2_residual_ik.motion.jtc_model import (
     TrajectoryRejected,
 )
 from ros2_residual_ik.motion.planning import CommandTimeline
-from ros2_residual_ik.motion.streaming import LatencyAllowance, TargetStream, tracking_motion
+from ros2_residual_ik.motion.streaming import (
+    LateDelivery,
+    LatencyAllowance,
+    TargetStream,
+    tracking_motion,
+)
 from ros2_residual_ik.motion.trajectory import MotionLimits, MotionState, joint_motion
 
 
@@ -36,14 +41,40 @@ def test_a_held_stream_has_velocity_zero_exactly_and_an_old_one_is_forgotten():
 
 
 def test_the_lead_covers_the_largest_recent_delays_within_its_range():
-    lead = LatencyAllowance(0.02, 0.15, margin=0.005, span=5.0)
-    assert lead.lead(0.0) == 0.02                     # nothing measured: the minimum
+    lead = LatencyAllowance(0.02, 0.15, margin=0.005, span=5.0, late_span=30.0)
+    assert lead.lead(1.0) == pytest.approx(0.02)      # nothing measured: the least
     lead.own.add(1.0, 0.004)
     lead.link.add(1.0, 0.061)
     assert lead.lead(1.0) == pytest.approx(0.07)
     lead.link.add(2.0, 0.5)                           # never beyond the maximum
     assert lead.lead(2.0) == 0.15
-    assert lead.lead(7.5) == 0.02                     # older than the span: forgotten
+    assert lead.lead(7.5) == pytest.approx(0.02)      # older than the span: forgotten
+    lead.late.add(8.0, 0.08)                          # found late: kept longer
+    assert lead.lead(20.0) == pytest.approx(0.085)
+
+
+def test_a_message_executed_after_its_takeover_is_found_late():
+    """The controller still on the previous motion past the newest one's takeover: the
+    newest arrived late, by at least the time since its stamp."""
+    from ros2_residual_ik.motion.streaming import LateDelivery
+    from ros2_residual_ik.motion.trajectory import joint_motion
+    limits = limits3()
+    first = joint_motion(MotionState.at_rest(np.zeros(3)), np.full(3, 0.2), limits)
+    timeline = CommandTimeline()
+    timeline.sent(0, first)
+    now, takeover = 100_000_000, 120_000_000
+    ref = timeline.state_at(takeover)
+    second = timeline.prefix(now, takeover, ref).then(
+        joint_motion(ref, np.full(3, -0.1), limits))
+    late = LateDelivery()
+    late.sent(0, 0, first)
+    late.sent(now, takeover, second)
+    t = 150_000_000                                  # 30 ms past the takeover
+    on_first = first.at(t * 1e-9).position
+    on_second = second.at((t - now) * 1e-9).position
+    assert late.lateness(t, on_first) == pytest.approx(0.05)
+    assert late.lateness(t, on_second) is None       # it arrived in time
+    assert late.lateness(110_000_000, on_first) is None   # before the takeover: alike
 
 
 def limits3():
@@ -79,7 +110,7 @@ def to_rest(ref, aim, v, q, duration, limits):
 
 
 def executed(robot_n, rate, delay, seconds=3.0, lead_range=(0.02, 0.15), seed=3,
-             plan=tracking_motion):
+             plan=tracking_motion, both_ways=True):
     """A stream of joint targets on a sine (the joints of a moving target) followed by
     tracking motions, delivered with a uniform delay in [0, delay] (order kept) to the
     controller model at 500 Hz; (commanded states, rejected, limits)."""
@@ -90,22 +121,28 @@ def executed(robot_n, rate, delay, seconds=3.0, lead_range=(0.02, 0.15), seed=3,
     jtc = JointTrajectoryControllerModel(names, np.zeros(robot_n))
     timeline, stream = CommandTimeline(), TargetStream(window=5)
     allowance = LatencyAllowance(*lead_range)
-    allowance.link.add(0.0, delay)            # the link delay as joint_states show it
+    late = LateDelivery()
     tick, period, t0 = 2_000_000, int(1e9 / rate), 10**12
     inbox, last, states = [], 0, []
-    next_target = t0
-    for now in range(t0, t0 + int((seconds + 1.0) * 1e9), tick):
+    next_target = t0 + 1_000_000_000          # joint_states flow for 1 s before the stream
+    for now in range(t0, t0 + int((seconds + 2.0) * 1e9), tick):
         while inbox and inbox[0][0] <= now:
             try:
                 jtc.receive(inbox.pop(0)[1], now)
             except TrajectoryRejected:
                 pass
         states.append(jtc.update(now))
-        if now >= next_target and now < t0 + int(seconds * 1e9):
-            t = (now - t0) * 1e-9
+        t = (now - t0) * 1e-9
+        if (now - t0) % 10_000_000 == 0:           # joint_states at 100 Hz
+            if both_ways:       # the link delays them too: their stamps show it
+                allowance.link.add(t, rng.uniform(0.0, delay))
+            found = late.lateness(now, states[-1].position)
+            if found is not None:
+                allowance.late.add(t, found + 0.01)
+        if now >= next_target and now < t0 + int((seconds + 1.0) * 1e9):
             q = 0.05 * np.sin(2 * np.pi * 0.5 * t + np.arange(robot_n))
             stream.add(t, q)
-            lead = allowance.lead(0.0)
+            lead = allowance.lead(t)
             takeover = now + int(lead * 1e9)
             ref = timeline.state_at(takeover) if timeline.running(now) \
                 else MotionState.at_rest(np.zeros(robot_n))
@@ -113,7 +150,9 @@ def executed(robot_n, rate, delay, seconds=3.0, lead_range=(0.02, 0.15), seed=3,
             aim = q_fit + v * (lead - lead_range[0])
             traj = timeline.prefix(now, takeover, ref).then(
                 plan(ref, aim, v, q, 0.03, limits))
+            traj = traj.lasting(lead_range[1] + 0.05)
             timeline.sent(now, traj)
+            late.sent(now, takeover, traj)
             msg = Message(names, now, np.round(traj.times * 1e9).astype(np.int64),
                           traj.positions, traj.velocities, traj.accelerations)
             arrive = max(last, now + int(rng.uniform(0.0, delay) * 1e9))
@@ -142,7 +181,7 @@ def test_the_stream_is_tracked_smoothly_not_bang_bang():
     uses (which accelerates and brakes within each target period)."""
     def steady_peak(plan):
         states, _, limits = executed(3, 50, 0.0, plan=plan)
-        a = np.array([s.acceleration for s in states])[250:1400]     # 0.5 s to 2.8 s
+        a = np.array([s.acceleration for s in states])[750:1900]     # 0.5 s to 2.8 s in
         return np.max(np.abs(a) / limits.acceleration)
     tracking, rest = steady_peak(tracking_motion), steady_peak(to_rest)
     assert tracking <= 0.2, tracking

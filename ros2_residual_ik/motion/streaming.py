@@ -93,24 +93,69 @@ class DelayWindow:
 
 
 class LatencyAllowance:
-    """The replan lead: the largest own (stamp to publish) and link (joint_states) delays
-    of the last few seconds plus ``margin``, within [``minimum``, ``maximum``]."""
+    """The replan lead, within [``minimum``, ``maximum``]: the largest own (stamp to
+    publish) and link (joint_states stamp to arrival) delays of the last ``span`` seconds,
+    or the largest lateness found in the controller's execution (``late``, kept
+    ``late_span`` seconds), plus ``margin``. The link's delay on joint_states stands for
+    the way to the controller (a link that delays both ways alike); a delay on the way
+    in only is found from the execution, after a message has arrived late."""
 
     def __init__(self, minimum: float, maximum: float, margin: float = 0.005,
-                 span: float = 5.0):
+                 span: float = 5.0, late_span: float = 60.0):
         self.minimum, self.maximum, self.margin = minimum, max(minimum, maximum), margin
         self.own = DelayWindow(span)
         self.link = DelayWindow(span)
+        self.late = DelayWindow(late_span)
 
     def lead(self, now: float) -> float:
-        wanted = self.own.largest(now) + self.link.largest(now) + self.margin
-        return float(min(self.maximum, max(self.minimum, wanted)))
+        measured = max(self.own.largest(now) + self.link.largest(now),
+                       self.late.largest(now)) + self.margin
+        return float(min(self.maximum, max(self.minimum, measured)))
 
     def describe(self, now: float) -> dict:
         return {"lead [ms]": self.lead(now) * 1e3,
                 "own delay max [ms]": self.own.largest(now) * 1e3,
                 "link delay max [ms]": self.link.largest(now) * 1e3,
+                "late delivery max [ms]": self.late.largest(now) * 1e3,
                 "lead range [ms]": f"{self.minimum * 1e3:g} to {self.maximum * 1e3:g}"}
+
+
+class LateDelivery:
+    """Finds messages the controller got after their takeover instant, from the states
+    it reports: a state at time t that lies on the previous message's motion, where that
+    and the newest message's motion differ, says the newest had not arrived by t."""
+
+    def __init__(self, keep: int = 32):
+        self._sent: deque = deque(maxlen=keep)   # (stamp [ns], takeover [ns], trajectory)
+
+    def clear(self) -> None:
+        self._sent.clear()
+
+    def sent(self, stamp: int, takeover: int, trajectory: Trajectory) -> None:
+        self._sent.append((int(stamp), int(takeover), trajectory))
+
+    def lateness(self, t: int, q: np.ndarray) -> float | None:
+        """How late [s] a message was at least, judged by the commanded position ``q``
+        at ``t`` [ns]: messages arrive in order, so the controller runs the newest one
+        ``q`` lies on, and every newer one past its takeover whose motion ``q`` is not on
+        had not arrived. None when none was late or this state cannot tell."""
+        sent = [m for m in self._sent if m[0] <= t]
+        if len(sent) < 2:
+            return None
+        q = np.asarray(q, dtype=float)
+        at = [traj.at((t - stamp) * 1e-9).position for stamp, _, traj in sent]
+        off = [float(np.max(np.abs(q - p))) for p in at]
+        best = min(off)
+        r = max(i for i, e in enumerate(off) if e <= best + 1e-12)   # the one running
+        late = None
+        for n in range(r + 1, len(sent)):
+            stamp, takeover, _ = sent[n]
+            if takeover >= t:
+                continue
+            apart = float(np.max(np.abs(at[n] - at[r])))
+            if apart >= 1e-7 and off[r] < 0.25 * apart and off[n] > 0.75 * apart:
+                late = max(late or 0.0, (t - stamp) * 1e-9)
+        return late
 
 
 def quintic_within(traj: Trajectory, limits: MotionLimits, share: float = LIMIT_SHARE) -> bool:

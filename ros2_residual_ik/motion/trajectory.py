@@ -156,6 +156,17 @@ class Trajectory:
                           np.vstack([self.velocities, other.velocities[1:]]),
                           np.vstack([self.accelerations, other.accelerations[1:]]))
 
+    def lasting(self, duration: float) -> Trajectory:
+        """The same motion, holding its last state until ``duration`` if it ends sooner
+        (a message that must not end before it can arrive). The end is at rest."""
+        if self.duration >= duration - KNOT_MERGE:
+            return self
+        end = self.at(self.duration)
+        t = float(on_nanoseconds(duration))
+        return Trajectory(np.append(self.times, t), np.vstack([self.positions, end.position]),
+                          np.vstack([self.velocities, end.velocity]),
+                          np.vstack([self.accelerations, end.acceleration]))
+
     def sampled(self, period: float) -> Trajectory:
         """The same motion with knots every ``period`` (and at the end)."""
         t = sample_times(self.duration, period)

@@ -24,6 +24,7 @@ COUNTERS = ("service_calls", "service_answered", "service_succeeded", "service_b
             "targets_received", "targets_solved", "targets_superseded", "targets_stale",
             "targets_failed", "targets_unreachable", "targets_branch_jump",
             "targets_approximate", "targets_held", "targets_far", "trajectories_published",
+            "late_deliveries",
             "joint_states_refused")
 
 

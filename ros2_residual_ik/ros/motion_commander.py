@@ -10,11 +10,16 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..ik.solver import Solver
 from ..motion.planning import CommandTimeline, plan_motion
-from ..motion.streaming import LatencyAllowance
+from ..motion.streaming import LateDelivery, LatencyAllowance
 from ..motion.trajectory import MotionState, Trajectory
 from .codes import RequestError
 from .component import Component
 from .conversions import joint_trajectory
+
+# [s] beyond the largest lead, the least a message lasts (holding its end)
+HOLD_MARGIN = 0.05
+# [s] added to a late delivery found from joint_states: their period at 100 Hz
+LATE_RESOLUTION = 0.01
 
 
 class MotionCommander(Component):
@@ -31,6 +36,7 @@ class MotionCommander(Component):
         self.timeline = CommandTimeline()
         s = settings().trajectory
         self.allowance = LatencyAllowance(s.replan_lead, s.max_replan_lead)
+        self.late = LateDelivery()
 
     def configure(self) -> None:
         self._publisher = self._keep(
@@ -39,6 +45,7 @@ class MotionCommander(Component):
     def clear(self, *_) -> None:
         """Forget what was sent (a new robot, or the node deactivated)."""
         self.timeline.clear()
+        self.late.clear()
 
     def now(self) -> int:
         return self._clock.now_ns()
@@ -60,6 +67,19 @@ class MotionCommander(Component):
     def link_delay(self, delay: float) -> None:
         """A joint_states message took ``delay`` seconds from its stamp to the node."""
         self.allowance.link.add(self._clock.seconds(), delay)
+
+    def commanded(self, stamp: int, q: np.ndarray) -> None:
+        """The controller reported commanded position ``q`` at ``stamp`` [ns]: a message
+        found to have reached it after its takeover raises the lead above that delay (one
+        joint_states period more, for the resolution of the finding)."""
+        late = self.late.lateness(stamp, q)
+        if late is None:
+            return
+        self._counters.count("late_deliveries")
+        self.allowance.late.add(self._clock.seconds(), late + LATE_RESOLUTION)
+        self.logger.warning(f"a trajectory reached the controller at least {late * 1e3:.0f} "
+                            f"ms after it was stamped, past its takeover; the lead is now "
+                            f"{self.lead() * 1e3:.0f} ms", throttle_duration_sec=5.0)
 
     def describe(self) -> dict:
         """What /diagnostics reports of the commanded motion."""
@@ -137,12 +157,15 @@ class MotionCommander(Component):
         """Send ``motion`` (from ``reference``, ending at rest on ``goal``) after the
         running trajectory's part up to ``takeover``, stamped ``now``, once the guard has
         passed it. Call under the solve lock. The message"""
-        traj = self.timeline.prefix(now, takeover, reference).then(motion)
+        # no message ends before it can arrive: it lasts the largest lead at least
+        traj = self.timeline.prefix(now, takeover, reference).then(motion).lasting(
+            self.allowance.maximum + HOLD_MARGIN)
         self._guard.verify(solver.with_options(**options).settings, solver.robot,
                            request_pose, goal, frame_pose, traj, bound)
         msg = joint_trajectory(solver.robot.joint_names, traj, now)
         self._publisher.publish(msg)
         self.allowance.own.add(self._clock.seconds(), (self._clock.now_ns() - now) * 1e-9)
         self.timeline.sent(now, traj)
+        self.late.sent(now, takeover, traj)
         self._counters.count("trajectories_published")
         return msg

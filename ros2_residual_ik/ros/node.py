@@ -93,6 +93,7 @@ class ResidualIKNode(Node):
         self.teleop = TeleopFollower(self, self.clock, settings, self.slot, self.frames,
                                      self.commander, self.health)
         self.joint_states.on_link_delay.append(self.commander.link_delay)
+        self.joint_states.on_state.append(self.commander.commanded)
         self.slot.on_install += [lambda solver: self.joint_states.set_joints(
             solver.robot.joint_names), self.commander.clear]
         # configured in this order, activated in it, and closed in the reverse
