@@ -1,6 +1,8 @@
-"""The mock joint_trajectory_controller's log (ros/mock_controller.py): a line when its
+"""The mock joint_trajectory_controller (ros/mock_controller.py): its log, a line when its
 report changes (a motion starts or ends, a trajectory arrives or is rejected, a new
-largest |v|, |a|, |jerk|), never the same line again."""
+largest |v|, |a|, |jerk|), never the same line again; its ~/report topic; and its
+delivery delay (a slow link: order kept, nothing executed before its delay, a message
+delayed past its own end rejected as JTC rejects it)."""
 import os
 import threading
 import time
@@ -132,4 +134,139 @@ def test_a_new_motion_starts_a_new_peak_and_a_rejection_is_logged_once(context):
         assert lines == [second.replace("2 trajectories received, 0 rejected",
                                         "3 trajectories received, 1 rejected")]
     finally:
+        ctl.destroy_node()
+
+
+# -- a slow link: delivery_delay ------------------------------------------------------------
+
+def stamped_move(robot, start, delta, seconds, stamp_ns):
+    """``one_joint_move`` with an absolute header stamp [ns]."""
+    msg = one_joint_move(robot, start, delta, seconds)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    return msg
+
+
+def test_a_delayed_message_is_not_executed_before_its_delay(context):
+    """Fixed 50 ms: the arm stays at rest until the hand-over tick, then moves; without
+    a delay the same message moves it at the first tick."""
+    t0 = 1000 * 10**9
+    starts = {}
+    for delay in (0.0, 0.05):
+        ctl = controller(context, delivery_delay=delay, history_length=1000)
+        try:
+            robot = ctl.robot
+            ctl._on_trajectory(one_joint_move(robot, robot.mid, 0.1, 0.5), now=t0)
+            drive(ctl, t0 + 2 * MS, 0.2)
+            moving = [t for t, _, v, a in ctl.history if np.any(v) or np.any(a)]
+            starts[delay] = moving[0] - t0
+            still = [(p, v) for t, p, v, _ in ctl.history if t < moving[0]]
+            assert all(np.array_equal(p, robot.mid) and not np.any(v) for p, v in still)
+            (stamp, receipt, handed), = ctl.deliveries
+            assert (stamp, receipt, handed) == (0, t0, t0 + int(delay * 1e9))
+        finally:
+            ctl.destroy_node()
+    assert starts[0.0] == 2 * MS
+    assert starts[0.05] == 50 * MS
+
+
+def test_delivery_keeps_the_order_under_a_uniform_delay(context):
+    """Uniform in [0, 100 ms], 20 messages 5 ms apart, then 20 messages 150 ms apart: each
+    is handed over in the order it came, at receipt + a draw or with the one before it,
+    never earlier; the draws of the spaced ones span the range; the arm ends on the last
+    message's goal."""
+    t0 = 1000 * 10**9
+    ctl = controller(context, delivery_delay=0.0, delivery_delay_max=0.1, delivery_seed=7,
+                     history_length=2000)
+    try:
+        robot = ctl.robot
+        receipts = [t0 + k * 5 * MS for k in range(20)] + \
+            [t0 + 200 * MS + k * 150 * MS for k in range(20)]
+        t = t0
+        for k, r in enumerate(receipts):
+            while t < r:
+                ctl._update(t)
+                t += 2 * MS
+            ctl._on_trajectory(one_joint_move(robot, robot.mid, 0.001 * (k + 1), 0.05),
+                               now=r)
+        drive(ctl, t, 1.0)
+        assert [r for _, r, _ in ctl.deliveries] == receipts   # in order, none lost
+        handed = np.array([h for _, _, h in ctl.deliveries])
+        delay = handed - np.array(receipts)
+        assert np.all(np.diff(handed) >= 0) and np.all(delay >= 0)
+        held = np.r_[False, handed[1:] == handed[:-1]]
+        assert np.all(delay[~held] <= 100 * MS)
+        assert held[:20].any()                # a draw would have overtaken: order kept
+        spaced = delay[20:]
+        assert not held[20:].any()
+        assert spaced.min() < 25 * MS and spaced.max() > 75 * MS
+        end = robot.mid.copy()
+        end[0] += 0.04
+        np.testing.assert_allclose(ctl.model.command.position, end, atol=1e-12)
+        assert ctl.received == 40 and ctl.rejected == 0
+    finally:
+        ctl.destroy_node()
+
+
+def test_a_message_delayed_past_its_own_end_is_rejected(context):
+    """Stamped, 30 ms long: handed over 20 ms late it is executed (sampled 20 ms in);
+    50 ms late it ends in the past and the controller rejects it, as JTC does, and keeps
+    the arm where it was."""
+    t0 = 1000 * 10**9
+    for delay, rejected in ((0.02, 0), (0.05, 1)):
+        ctl = controller(context, delivery_delay=delay, report_period=0.3)
+        try:
+            robot = ctl.robot
+            ctl._on_trajectory(stamped_move(robot, robot.mid, 0.001, 0.03, t0), now=t0)
+            lines = [x for _, x in drive(ctl, t0, 0.5)]
+            assert ctl.rejected == rejected and ctl.received == 1
+            moved = ctl.model.command.position[0] - robot.mid[0]
+            assert moved == (pytest.approx(0.001, abs=1e-12) if rejected == 0 else 0.0)
+            assert f"1 trajectories received, {rejected} rejected" in lines[-1]
+        finally:
+            ctl.destroy_node()
+
+
+def test_a_negative_delay_is_refused(context):
+    from ros2_residual_ik.errors import ConfigError
+    with pytest.raises(ConfigError, match="delivery_delay"):
+        controller(context, delivery_delay=-0.01)
+
+
+def test_the_report_is_published_with_the_peaks_since_the_start(context):
+    """~/report carries the counts, the last motion's peaks and the largest since the
+    start: after a fast move and a slow one, the slow one's peaks and the fast one's."""
+    import json
+
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    ctl = controller(context)
+    listener = __import__("rclpy").create_node("report_listener", context=context,
+                                               namespace=ctl.get_namespace())
+    got = []
+    listener.create_subscription(String, "mock_joint_trajectory_controller/report",
+                                 lambda m: got.append(json.loads(m.data)), 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener)
+    try:
+        robot, t0 = ctl.robot, 1000 * 10**9
+        ctl._on_trajectory(one_joint_move(robot, robot.mid, 0.2, 1.0), now=t0)
+        drive(ctl, t0, 2.0)
+        q = ctl.model.command.position
+        ctl._on_trajectory(one_joint_move(robot, q, 0.05, 1.0), now=t0 + 2 * 10**9)
+        drive(ctl, t0 + 2 * 10**9, 2.0)
+        ctl._check_report(t0 + 4 * 10**9)
+        end = time.monotonic() + 5.0
+        while not (got and got[-1]["received"] == 2 and not got[-1]["moving"]) \
+                and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+        report = got[-1]
+        assert (report["received"], report["rejected"], report["motions"]) == (2, 0, 2)
+        v_fast, v_slow = 0.3 / robot.max_velocity[0], 0.075 / robot.max_velocity[0]
+        assert report["peaks"][0] == pytest.approx(v_slow, abs=1.5e-3)
+        assert report["peaks_overall"][0] == pytest.approx(v_fast, abs=1.5e-3)
+        assert report["delivery_delay"] == [0.0, 0.0]
+    finally:
+        executor.shutdown()
+        listener.destroy_node()
         ctl.destroy_node()

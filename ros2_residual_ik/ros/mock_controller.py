@@ -10,7 +10,15 @@ It reads the robot's joint names (and, for the start, the middle of its limits) 
 IK node's robot file: a path, or the name of a shipped one.
 
 Interfaces: subscribes ``joint_trajectory`` (trajectory_msgs/JointTrajectory); publishes
-``joint_states`` (sensor_msgs/JointState) at ``state_publish_rate``.
+``joint_states`` (sensor_msgs/JointState) at ``state_publish_rate`` and ``~/report``
+(std_msgs/String, JSON, transient local) when the report changes, checked every 0.1 s.
+
+A slow link: with ``delivery_delay`` [s] each message reaches the controller model that long
+after it was received, or a uniform draw in [``delivery_delay``, ``delivery_delay_max``]
+when the max is larger (``delivery_seed`` seeds it); order is kept, each message handed
+over at max(the previous hand-over, receipt + delay). The controller's checks (a stamped
+trajectory that ends in the past is rejected) see the hand-over time, as JTC sees its
+callback's.
 
 With ``report_period`` > 0 it logs its report (``Report``) when the report changes: at once
 when the arm starts or comes to rest, at most once per ``report_period`` while trajectories
@@ -18,6 +26,7 @@ arrive or the largest |v|, |a|, |jerk| grow; an unchanged report is not logged a
 """
 from __future__ import annotations
 
+import json
 import sys
 import threading
 from collections import deque
@@ -29,7 +38,9 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
 from ..config import find_robot_config, load_robot
@@ -38,6 +49,11 @@ from ..jtc_model import JointTrajectoryControllerModel, Message, TrajectoryRejec
 from . import parameters
 
 NODE_NAME = "mock_joint_trajectory_controller"
+
+
+def _seed(v) -> Optional[str]:
+    return None if isinstance(v, int) and not isinstance(v, bool) and v >= 0 \
+        else f"must be an integer >= 0, got {v!r}"
 
 
 def message_from_joint_trajectory(msg: JointTrajectory) -> Message:
@@ -68,6 +84,8 @@ class Report:
     moving: bool
     motions: int
     peaks: tuple
+    peaks_overall: tuple = (0.0, 0.0, 0.0)   # over every motion since the start
+    waiting: int = 0                         # received, not yet handed over (delay)
 
     def line(self) -> str:
         counts = f"{self.received} trajectories received, {self.rejected} rejected"
@@ -78,6 +96,11 @@ class Report:
                  else f"at rest after motion {self.motions}")
         return (f"{where}: {counts}; largest commanded |v| {v:.3f}, |a| {a:.3f}, "
                 f"|jerk| {j:.3f} x the limits {'so far' if self.moving else 'in that motion'}")
+
+    def as_dict(self) -> dict:
+        return {"received": self.received, "rejected": self.rejected, "moving": self.moving,
+                "motions": self.motions, "peaks": list(self.peaks),
+                "peaks_overall": list(self.peaks_overall), "waiting": self.waiting}
 
 
 class MockJointTrajectoryController(Node):
@@ -94,6 +117,11 @@ class MockJointTrajectoryController(Node):
                "interpolate_from_desired_state": (
                    False, "bridge from the last command (true) or the measured state"),
                "history_length": (0, "commanded states kept in memory (0: none)"),
+               "delivery_delay": (0.0, "each trajectory reaches the controller this long "
+                                       "after receipt [s] (order kept)"),
+               "delivery_delay_max": (0.0, "if above delivery_delay: the delay is uniform "
+                                           "in [delivery_delay, this] [s]"),
+               "delivery_seed": (0, "seed of the uniform delays"),
                "report_period": (0.0, "log the report (trajectories, motion, largest "
                                       "commanded |v|, |a|, |jerk| against the limits) when "
                                       "it changes, at most this often while it keeps "
@@ -104,8 +132,12 @@ class MockJointTrajectoryController(Node):
         values = {p.name: parameters.plain(p.value)
                   for p in self.get_parameters(self.list_parameters([], 0).names)
                   if p.value is not None}
-        for name in ("update_rate", "state_publish_rate"):
-            error = parameters.positive(values[name])
+        for name, check in (("update_rate", parameters.positive),
+                            ("state_publish_rate", parameters.positive),
+                            ("delivery_delay", parameters.non_negative),
+                            ("delivery_delay_max", parameters.non_negative),
+                            ("delivery_seed", _seed)):
+            error = check(values[name])
             if error:
                 raise ConfigError(error, name)
         robot = load_robot(find_robot_config(values["robot_file"]))
@@ -118,12 +150,30 @@ class MockJointTrajectoryController(Node):
         self._record = int(values["history_length"]) > 0
         self._lock = threading.Lock()
         self.rejected = 0
-        self.delays: list[int] = []   # receipt - header stamp [ns] of stamped messages
+        self.delays: list[int] = []   # hand-over - header stamp [ns] of stamped messages
+        # (stamp, receipt, hand-over) [ns] of every message, with history_length > 0
+        self.deliveries: list[tuple[int, int, int]] = []
+        lo = float(values["delivery_delay"])
+        hi = max(lo, float(values["delivery_delay_max"]))
+        self.delivery_delay = (int(round(lo * 1e9)), int(round(hi * 1e9)))
+        self._rng = np.random.default_rng(int(values["delivery_seed"]))
+        self._waiting: deque = deque()    # (hand-over, receipt, Message), in order
+        self._last_delivery = 0
+        if hi > 0:
+            self.get_logger().info(
+                "each trajectory reaches the controller "
+                + (f"{lo:g} s" if hi == lo else f"uniform {lo:g}-{hi:g} s")
+                + " after receipt (order kept)")
         self.create_subscription(JointTrajectory, "joint_trajectory", self._on_trajectory, 10)
         self._state_pub = self.create_publisher(JointState, "joint_states", 10)
+        self._report_pub = self.create_publisher(String, "~/report", QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._published: Optional[Report] = None
         self.create_timer(1.0 / values["update_rate"], self._update)
         self.create_timer(1.0 / values["state_publish_rate"], self._publish_state)
         self._peak = np.zeros(3)           # largest |v|, |a|, |jerk| / limit of the motion
+        self._peak_overall = np.zeros(3)   # ... of every motion
         self._previous = None              # (time [ns], acceleration) of the last tick
         self._moving = False
         self._motions = 0
@@ -131,27 +181,51 @@ class MockJointTrajectoryController(Node):
         self._logged: Optional[Report] = None   # the last report logged, and when [ns]
         self._logged_at = 0
         self._report_period = int(float(values["report_period"]) * 1e9)
-        if self._report_period > 0:
-            self.create_timer(min(0.1, float(values["report_period"])), self._check_report)
+        self.create_timer(min(0.1, float(values["report_period"]) or 0.1), self._check_report)
 
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
+    def _on_trajectory(self, msg: JointTrajectory, now: Optional[int] = None) -> None:
+        """A message received at ``now`` [ns]: handed to the model at once, or queued
+        until its delay has passed (``_update`` hands it over)."""
         message = message_from_joint_trajectory(msg)
-        now = self._now()
-        if message.stamp and self._record:
-            self.delays.append(now - message.stamp)
-        self.received += 1
+        now = self._now() if now is None else now
+        lo, hi = self.delivery_delay
+        delay = lo if hi == lo else int(self._rng.integers(lo, hi + 1))
+        with self._lock:
+            self.received += 1
+            at = max(self._last_delivery, now + delay)
+            self._last_delivery = at
+            if at > now or self._waiting:
+                self._waiting.append((at, now, message))
+                return
+        self._deliver(at, now, message)
+
+    def _deliver(self, at: int, receipt: int, message: Message) -> None:
+        """Hand ``message`` to the model as received by JTC at ``at``."""
+        if self._record:
+            self.deliveries.append((message.stamp, receipt, at))
+            if message.stamp:
+                self.delays.append(at - message.stamp)
         try:
             with self._lock:
-                self.model.receive(message, now)
+                self.model.receive(message, at)
         except TrajectoryRejected as exc:
             self.rejected += 1
-            self.get_logger().warning(f"trajectory rejected: {exc}")
+            late = (at - message.stamp - int(message.times[-1])) * 1e-9 if message.stamp \
+                else 0.0
+            self.get_logger().warning(f"trajectory rejected: {exc}"
+                                      + (f" ({late:.3f} s after its end)" if late > 0 else ""))
 
     def _update(self, now: Optional[int] = None) -> None:
         now = self._now() if now is None else now
+        while True:
+            with self._lock:
+                if not self._waiting or self._waiting[0][0] > now:
+                    break
+                at, receipt, message = self._waiting.popleft()
+            self._deliver(at, receipt, message)
         with self._lock:
             c = self.model.update(now)
         r = self.robot
@@ -167,20 +241,29 @@ class MockJointTrajectoryController(Node):
             peak[2] = np.max(jerk / r.max_jerk)
         self._previous = (now, c.acceleration)
         self._peak = np.maximum(self._peak, peak)
+        self._peak_overall = np.maximum(self._peak_overall, peak)
         if self._record:
             self.history.append((now, c.position, c.velocity, c.acceleration))
 
     def report(self) -> Report:
+        with self._lock:
+            waiting = len(self._waiting)
         return Report(self.received, self.rejected, self._moving, self._motions,
-                      tuple(round(float(x), 3) for x in self._peak))
+                      tuple(round(float(x), 3) for x in self._peak),
+                      tuple(round(float(x), 3) for x in self._peak_overall), waiting)
 
     def _check_report(self, now: Optional[int] = None) -> Optional[str]:
-        """Log the report if it is not the last one logged: at once when a motion started
-        or ended, else once ``report_period`` has passed since the last line. Returns the
-        line logged, or None."""
+        """Publish the report on ~/report if it changed. Log it if it is not the last one
+        logged (with ``report_period`` > 0): at once when a motion started or ended, else
+        once ``report_period`` has passed since the last line. Returns the line logged, or
+        None."""
         now = self._now() if now is None else now
         report, last = self.report(), self._logged
-        if report == last:
+        if report != self._published:
+            self._published = report
+            self._report_pub.publish(String(data=json.dumps(dict(
+                report.as_dict(), delivery_delay=[x * 1e-9 for x in self.delivery_delay]))))
+        if self._report_period <= 0 or report.line() == (last.line() if last else None):
             return None
         if (last is not None and (report.moving, report.motions) == (last.moving, last.motions)
                 and now - self._logged_at < self._report_period):
