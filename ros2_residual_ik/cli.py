@@ -187,6 +187,11 @@ def _add_ros_commands(sub):
     p.add_argument("--topic", default=client.DEFAULT_TOPIC)
     p.add_argument("--wait", type=float, default=10.0, metavar="S",
                    help="seconds to wait for joint_states (default 10)")
+    p.add_argument("--controller-report", default=client.DEFAULT_CONTROLLER_REPORT,
+                   metavar="TOPIC",
+                   help="the mock controller's report topic, printed after the circle when "
+                        "it is there ('' for none; default "
+                        f"{client.DEFAULT_CONTROLLER_REPORT})")
     p.set_defaults(func=client.run_teleop_circle)
 
 

@@ -2,8 +2,9 @@
 # The demo behind `make run`, a closed loop: start the IK node with the default robot and
 # the mock joint_trajectory_controller (Jazzy's rules, joint_states at 100 Hz from its
 # command), send the paper's example target through the solve_ik service and print the
-# answer, then stream a 5 cm teleop circle for 5 s and print the tracking and the limit
-# figures; the node and the controller keep running until Ctrl-C.
+# answer, then stream a 5 cm teleop circle for 5 s and print the tracking and the mock
+# controller's figures (trajectories rejected, largest commanded |v|, |a|, |jerk| against
+# the limits); the node and the controller keep running until Ctrl-C.
 #
 #   scripts/run_demo.sh [--once] [--params-file YAML]
 #     --once         stop the node after the call (non-interactive check)
@@ -11,7 +12,10 @@
 # Environment: VENV (default <repo>/.venv), DEMO_WAIT (seconds to wait for the service,
 # default 600: on a machine's first run the node compiles its kernels, about a minute,
 # before it serves), DEMO_RESPONSE_TIMEOUT (seconds to wait for the answer, default 600: the
-# first solve compiles numba kernels), SKIP_SETUP=1 to skip scripts/setup_env.sh.
+# first solve compiles numba kernels), SKIP_SETUP=1 to skip scripts/setup_env.sh,
+# DEMO_DELAY (a slow link to the controller, in seconds: 0.05 delivers every trajectory
+# 50 ms after it was sent, 0:0.1 uniform in [0, 100 ms], order kept; default 0), e.g.
+#   DEMO_DELAY=0.05 make run
 set -uo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -22,12 +26,20 @@ PARAMS="config/seed_7dof.yaml"
 ONCE=0
 WAIT="${DEMO_WAIT:-600}"
 RESPONSE_TIMEOUT="${DEMO_RESPONSE_TIMEOUT:-600}"
+DELAY="${DEMO_DELAY:-0}"
+DELAY_MIN="${DELAY%%:*}"
+DELAY_MAX="${DELAY#*:}"
+number='^[0-9]*\.?[0-9]+$'
+if [[ ! "$DELAY_MIN" =~ $number || ! "$DELAY_MAX" =~ $number ]]; then
+  echo "run_demo.sh: DEMO_DELAY must be SECONDS or MIN:MAX seconds, got '$DELAY'" >&2
+  exit 2
+fi
 
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --once) ONCE=1 ;;
     --params-file) PARAMS="$2"; shift ;;
-    -h|--help) sed -n '2,10p' "${BASH_SOURCE[0]}"; exit 0 ;;
+    -h|--help) sed -n '2,18p' "${BASH_SOURCE[0]}"; exit 0 ;;
     *) echo "run_demo.sh: unknown option $1" >&2; exit 2 ;;
   esac
   shift
@@ -69,9 +81,10 @@ trap 'stop_node' EXIT
 say "starting the node: residual_ik_node --ros-args --params-file $PARAMS"
 "$PY" -m ros2_residual_ik.ros.node --ros-args --params-file "$PARAMS" &
 NODE_PID=$!
-say "starting the mock controller: residual_ik_mock_controller --ros-args -p robot_file:=$PARAMS"
+say "starting the mock controller: residual_ik_mock_controller --ros-args -p robot_file:=$PARAMS" \
+  "-p delivery_delay:=$DELAY_MIN -p delivery_delay_max:=$DELAY_MAX"
 "$PY" -m ros2_residual_ik.ros.mock_controller --ros-args -p robot_file:="$PARAMS" \
-  -p report_period:=5.0 &
+  -p report_period:=5.0 -p delivery_delay:="$DELAY_MIN" -p delivery_delay_max:="$DELAY_MAX" &
 CTRL_PID=$!
 
 say "sending the paper's example target (same as: residual-ik call --paper-example)…"
@@ -100,8 +113,9 @@ sleep 1   # the paper's motion ends; the circle starts where it left the arm
 say "streaming a teleop circle (same as: residual-ik teleop-circle --config $PARAMS)…"
 "$PY" -m ros2_residual_ik.cli teleop-circle --config "$PARAMS" --duration 5
 CIRCLE_RC=$?
-sleep 2   # the arm comes to rest: the mock controller logs the circle's largest
-          # commanded |v|, |a|, |jerk| against the limits
+sleep 2   # the arm comes to rest: the mock controller logs its last motion's largest
+          # commanded |v|, |a|, |jerk| against the limits (teleop-circle printed them over
+          # the whole run, with the trajectories rejected)
 if [[ $ONCE == 1 ]]; then
   stop_node
   [[ $CALL_RC -ne 0 ]] && exit "$CALL_RC"

@@ -8,7 +8,8 @@ its one parser are ``ros2_residual_ik.cli``):
     Publish geometry_msgs/PoseStamped targets (teleoperation input) once or as a stream.
 ``teleop-circle``
     Stream targets along a circle around the tip's current pose and report how closely
-    ``joint_states`` follow.
+    ``joint_states`` follow, and, when the mock controller runs, its figures (trajectories
+    rejected, largest commanded |v|, |a|, |jerk| against the limits).
 
 ``run_call``, ``run_send_target`` and ``run_teleop_circle`` take the parsed arguments and
 return an exit code; user errors are raised as ``ClientError`` (message and exit code).
@@ -44,6 +45,7 @@ EXIT_INTERRUPTED = 130
 DEFAULT_SERVICE = "/solve_ik"
 DEFAULT_TOPIC = "target_pose"
 DEFAULT_CONFIG = "seed_7dof.yaml"
+DEFAULT_CONTROLLER_REPORT = "/mock_joint_trajectory_controller/report"
 
 
 class ClientError(Exception):
@@ -454,11 +456,14 @@ def run_teleop_circle(args):
     _import_ros(need_interfaces=False)
     import numpy as np
     from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
 
     from .conversions import pose_stamped_from_matrix
     ros = _Ros(f"residual_ik_teleop_circle_{os.getpid()}")
     states = []          # (monotonic time, q, dq)
+    reports = []         # the mock controller's ~/report, parsed
     index = {n: i for i, n in enumerate(robot.joint_names)}
 
     def on_state(msg):
@@ -470,6 +475,11 @@ def run_teleop_circle(args):
             states.append((time.monotonic(), q, dq))
     try:
         ros.node.create_subscription(JointState, "joint_states", on_state, 50)
+        if args.controller_report:
+            ros.node.create_subscription(
+                String, args.controller_report, lambda m: reports.append(json.loads(m.data)),
+                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL))
         pub = ros.node.create_publisher(PoseStamped, args.topic, 10)
         end = time.monotonic() + args.wait
         while not states and time.monotonic() < end:
@@ -478,6 +488,7 @@ def run_teleop_circle(args):
             raise ClientError(f"no joint_states within {args.wait:g} s (is the mock "
                               "controller or the robot running?)", EXIT_UNAVAILABLE)
         T0 = robot.fk(states[-1][1])
+        before = reports[-1] if reports else None
         sent = []        # (monotonic time, target position)
         start = time.monotonic()
         count = int(args.duration * args.rate)
@@ -493,6 +504,9 @@ def run_teleop_circle(args):
                                                  ros.node.get_clock().now().to_msg()))
             sent.append((time.monotonic(), T[:3, 3].copy()))
         ros.spin_for(0.5)
+        end = time.monotonic() + 3.0      # the controller's report once the arm is at rest
+        while reports and reports[-1]["moving"] and time.monotonic() < end:
+            ros.spin_for(0.1)
     finally:
         ros.close()
     steady = [s for s in states if start + 1.0 <= s[0] <= sent[-1][0]]
@@ -508,4 +522,21 @@ def run_teleop_circle(args):
     print(f"[teleop-circle] tracking (joint_states tip to the latest target, after the "
           f"first second): median {np.median(errors):.2f} mm, max {np.max(errors):.2f} mm; "
           f"largest |v| on joint_states {v:.3f} x the limit")
+    if reports:
+        print(controller_report_line(reports[-1], before))
     return EXIT_OK
+
+
+def controller_report_line(report, before=None):
+    """The mock controller's figures: trajectories received and rejected during the circle
+    (since ``before``, its earlier report), the largest commanded |v|, |a|, |jerk| since it
+    started, and its delivery delay."""
+    got = report["received"] - (before["received"] if before else 0)
+    rejected = report["rejected"] - (before["rejected"] if before else 0)
+    v, a, j = report["peaks_overall"]
+    lo, hi = report.get("delivery_delay", [0.0, 0.0])
+    delay = "" if hi == 0 else (f"; delivery delay {lo * 1e3:g} ms" if lo == hi
+                                else f"; delivery delay uniform {lo * 1e3:g}-{hi * 1e3:g} ms")
+    return (f"[teleop-circle] mock controller: {got} trajectories received during the circle, "
+            f"{rejected} rejected ({report['rejected']} since it started); largest commanded "
+            f"|v| {v:.3f}, |a| {a:.3f}, |jerk| {j:.3f} x the limits since it started{delay}")

@@ -215,8 +215,10 @@ class MockJointTrajectoryController(Node):
             self.rejected += 1
             late = (at - message.stamp - int(message.times[-1])) * 1e-9 if message.stamp \
                 else 0.0
-            self.get_logger().warning(f"trajectory rejected: {exc}"
-                                      + (f" ({late:.3f} s after its end)" if late > 0 else ""))
+            self.get_logger().warning(
+                f"trajectory rejected: {exc}" + (f" ({late:.3f} s after its end)" if late > 0
+                                                 else "") + f"; {self.rejected} so far",
+                throttle_duration_sec=1.0)
 
     def _update(self, now: Optional[int] = None) -> None:
         now = self._now() if now is None else now
