@@ -1,28 +1,54 @@
 #!/usr/bin/env python3
 """Teleop benchmark: the node's joint_trajectory stream executed by the mock
-joint_trajectory_controller (Jazzy's rules, 500 Hz) in both of its bridge modes.
+joint_trajectory_controller (Jazzy's rules, 500 Hz), in both bridge modes, through a link
+that delivers each message late.
 
-    .venv/bin/python bench/teleop_bench.py                      # panda + seed_7dof, 20 s runs
-    .venv/bin/python bench/teleop_bench.py --seconds 8 --calls 200      # quicker
-    .venv/bin/python bench/teleop_bench.py --load 1             # with one busy process
+    .venv/bin/python bench/teleop_bench.py                  # panda + seed_7dof, 32 runs
+    .venv/bin/python bench/teleop_bench.py --quick          # 6 s circles, no service calls
+    .venv/bin/python bench/teleop_bench.py --robots seed_7dof --rates 50 --delays 0,50
+    .venv/bin/python bench/teleop_bench.py --baseline bench/results/teleop_bench-X.json
 
 For each robot the IK node runs as a subprocess (its defaults, config/<robot>.yaml) in a DDS
 domain of its own. This process runs the mock controller (ros2_residual_ik.ros.mock_controller,
-which publishes joint_states at 100 Hz from its command) and streams target_pose along a
-5 cm circle at 0.25 Hz (8 cm/s at the tip) at 50 and 100 Hz. Per run it reports, over the
-steady part (from 1 s after the first target to the last):
-- max |velocity|, |acceleration| and |jerk| commanded by the controller, as ratios to the
-  robot's limits (jerk: the change of commanded acceleration per control tick);
-- stop-and-go ticks: tip speed under 20 % of its median while the target moves steadily;
-- tracking: distance from the commanded tip to the latest target (median, max), and the lag
-  that best aligns the tip with the target path;
-- points per JointTrajectory message.
-Then the service round trip (SolveIK with a trajectory) beside the transport baseline
-(the node's get_parameters), interleaved call by call, median and p99.
+joint_states at 100 Hz from its command) with a delivery delay drawn uniformly in
+[0, --delays] ms per message, order kept. One run per (robot, target rate, bridge mode,
+delay), each from home on a fresh controller, in phases:
+
+1. circle: target_pose along a 5 cm circle at 0.25 Hz (7.9 cm/s at the tip) for --seconds;
+   the steady part is from 1 s after the first target to the last;
+2. held: the circle's last target republished at 30 Hz; once the commanded tip is within
+   1 mm of it, the messages the node publishes over --held seconds;
+3. stop: the circle resumed from there for --stop seconds, then the stream stops;
+4. far (seed_7dof only): a fresh controller at the paper's theta(0), the paper's target
+   FK(theta(1)) published once.
+
+Per run:
+- the largest commanded |v|, |a|, |jerk| against the limits from the first target to the
+  end of the stop phase (jerk: the change of commanded acceleration per control tick);
+- trajectories the controller rejected (delivered after their own end);
+- on the steady circle: stop-and-go ticks (tip speed under 20 % of its median), tracking
+  (commanded tip to the latest target sent: median, max; the lag that best aligns the tip
+  with the target path), acceleration sign changes per joint per second (ticks with
+  |a| under 1e-6 of the limit skipped), RMS jerk (jerk / limit over joints and ticks) and
+  the peak |a| / limit of each joint;
+- held: JointTrajectory messages per second;
+- stop: overshoot, the largest distance the commanded tip goes past the last target along
+  the target's direction of motion there (the projection of tip - last target on that
+  unit direction, over every tick after the last target was sent; 0 if it never passes),
+  and where it settles;
+- far: reached (FK of the final command within 1e-4 of the target in position [m] and
+  orientation [rad]) and within the limits (|v|, |a|, |jerk| at most 1.0 x the limits,
+  checked at the printed 3 decimals, and the joint limits).
+Then the service round trip (SolveIK with a trajectory) beside the transport baseline (the
+node's get_parameters), interleaved call by call, median and p99 (--calls, 0 to skip).
+
+With --baseline (an earlier run's JSON, "today's"), the targets that are relative to today
+(RMS jerk and sign changes at most a third) are checked against its matching rows.
 
 Results: bench/results/teleop_bench-<time>.json, .md and .png (gitignored).
 """
 import argparse
+import json
 import multiprocessing
 import os
 import sys
@@ -39,9 +65,36 @@ from bench.common import (RESULTS, circle, circle_points, home, joint_range,  # 
 from bench.common import progress as _progress  # noqa: E402
 from bench.harness import BenchClient, NodeProcess, pose_stamped  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
+from ros2_residual_ik import paper  # noqa: E402
 from ros2_residual_ik.config import find_robot_config  # noqa: E402
+from ros2_residual_ik.oracle import pose_errors  # noqa: E402
 
 local_dds()
+
+TICK_NS = 2_000_000            # the controller's period at 500 Hz
+HELD_RATE = 30.0               # a held device republishes its pose this often [Hz]
+REACHED_M = 1e-3               # the held target counts as reached within this [m]
+FAR_TOLERANCE = 1e-4           # far target reached: position [m] and orientation [rad]
+LIMIT_SLACK = 5e-4             # a ratio that prints as 1.000 is within the limit
+SIGN_DEADBAND = 1e-6           # |a| / limit under this has no sign
+
+# The issue's targets, in the order of the summary table.
+TARGETS = [
+    ("limits", "velocity, acceleration, jerk, delays 0–100 ms, 50 and 100 Hz, both bridge "
+               "modes", "≤ 1.0× the limits"),
+    ("rejected", "messages JTC rejects", "0"),
+    ("stop_and_go", "stop-and-go ticks on the circle", "0"),
+    ("tracking_0", "tracking at 7.9 cm/s, no added delay", "median ≤ 3 mm, max ≤ 6 mm, "
+                                                          "lag ≤ 40 ms"),
+    ("tracking_50", "tracking at 50 ms delay", "median ≤ 5 mm"),
+    ("peak_a", "peak |a| on the steady circle, every joint", "≤ 0.2× the limit"),
+    ("smooth", "RMS jerk and acceleration sign changes on the steady circle",
+     "at most a third of today's"),
+    ("held", "messages while a reached target is held", "0 per second"),
+    ("overshoot", "overshoot when the stream stops", "≤ 1 mm"),
+    ("far", "the paper's target published on target_pose from θ(0)",
+     "reached, within the limits"),
+]
 
 
 def progress(text):
@@ -60,100 +113,291 @@ class Bench(BenchClient):
         super().__init__(domain, "teleop_bench")
         self.robot = robot
         self.param_cli = self.node.create_client(GetParameters, "residual_ik/get_parameters")
-        self.points = []
+        self.messages = []             # (receipt [ns], points) of every joint_trajectory
         self.node.create_subscription(JointTrajectory, "joint_trajectory",
                                       self._on_trajectory, 100)
         self.start()
 
     def _on_trajectory(self, msg):
         with self.lock:
-            self.points.append(len(msg.points))
+            self.messages.append((self.now(), len(msg.points)))
 
     def now(self):
         return self.node.get_clock().now().nanoseconds
 
+    def publish(self, T):
+        """Publish target ``T`` stamped now; (stamp [ns], position)."""
+        stamp = self.node.get_clock().now()
+        self.target_pub.publish(pose_stamped(T, "", stamp.to_msg()))
+        return stamp.nanoseconds, T[:3, 3].copy()
 
-def start_controller(bench, robot_file, q0, from_desired, seconds):
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-    from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
-    controller = MockJointTrajectoryController(context=bench.ctx, parameter_overrides=[
-        Parameter("robot_file", value=robot_file),
-        Parameter("initial_positions", value=[float(x) for x in q0]),
-        Parameter("interpolate_from_desired_state", value=bool(from_desired)),
-        Parameter("history_length", value=int(600 * (seconds + 5)))])
-    executor = SingleThreadedExecutor(context=bench.ctx)
-    executor.add_node(controller)
-    threading.Thread(target=executor.spin, daemon=True).start()
-    return controller, executor
+    def messages_between(self, t0, t1):
+        with self.lock:
+            return [m for m in self.messages if t0 <= m[0] < t1]
 
 
-def stream(bench, robot, controller, rate, seconds):
-    q0 = home(robot)
-    T0 = robot.fk(q0)
-    with bench.lock:
-        bench.points.clear()
-    sent = []
+class Controller:
+    """A mock controller of this process, spinning on its own thread."""
+
+    def __init__(self, bench, robot_file, q0, from_desired, delay_ms, seed, seconds):
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
+        self.node = MockJointTrajectoryController(context=bench.ctx, parameter_overrides=[
+            Parameter("robot_file", value=robot_file),
+            Parameter("initial_positions", value=[float(x) for x in q0]),
+            Parameter("interpolate_from_desired_state", value=bool(from_desired)),
+            Parameter("history_length", value=int(600 * (seconds + 5))),
+            Parameter("delivery_delay", value=0.0),
+            Parameter("delivery_delay_max", value=float(delay_ms) * 1e-3),
+            Parameter("delivery_seed", value=int(seed))])
+        self.executor = SingleThreadedExecutor(context=bench.ctx)
+        self.executor.add_node(self.node)
+        threading.Thread(target=self.executor.spin, daemon=True).start()
+
+    def latest(self):
+        """The last commanded (time, position, velocity, acceleration), or None."""
+        history = self.node.history
+        return history[-1] if history else None
+
+    def history(self):
+        return list(self.node.history)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def wait_until(predicate, timeout, period=0.02):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(period)
+    return predicate()
+
+
+def at_rest(ctl, since_s=0.3):
+    """The command has not moved for ``since_s`` and nothing waits for delivery."""
+    if ctl.node.report().waiting:
+        return False
+    history = ctl.history()            # a copy: the controller's thread appends
+    if not history:
+        return False
+    t_last = history[-1][0]
+    for t, _, v, a in reversed(history):
+        if t < t_last - since_s * 1e9:
+            return True
+        if np.any(v) or np.any(a):
+            return False
+    return False
+
+
+# -- phases --------------------------------------------------------------------------------
+
+def paced(rate, count, send):
+    """Call ``send(k)`` for k < count at ``rate``; their results."""
+    out = []
     t0 = time.monotonic()
-    count = int(seconds * rate)
     for k in range(count):
         wait = t0 + k / rate - time.monotonic()
         if wait > 0:
             time.sleep(wait)
-        t = k / rate
-        T = circle(T0, t)
-        stamp = bench.now()
-        msg = pose_stamped(T, "", bench.node.get_clock().now().to_msg())
-        bench.target_pub.publish(msg)
-        sent.append((stamp, T[:3, 3].copy()))
-    time.sleep(1.0)
-    history = list(controller.history)
-    with bench.lock:
-        points = list(bench.points)
-    out = analyse(robot, T0, sent, history, points)
-    out["delay_ms"] = percentiles(np.array(controller.delays) * 1e-6)
+        out.append(send(k))
     return out
 
 
-def analyse(robot, T0, sent, history, points):
-    ts = np.array([h[0] for h in history], dtype=np.int64)
-    P = np.array([h[1] for h in history])
-    V = np.array([h[2] for h in history])
-    A = np.array([h[3] for h in history])
+def phase_circle(bench, T0, rate, seconds):
+    return paced(rate, int(seconds * rate), lambda k: bench.publish(circle(T0, k / rate)))
+
+
+def phase_held(bench, robot, ctl, T, held_s, reach_s=3.0):
+    """Republish ``T`` at HELD_RATE; once the commanded tip is within REACHED_M of it,
+    count the node's messages over ``held_s``. (reached at [ns] or None, messages, sent)"""
+    target = T[:3, 3]
+    sent, reached = [], None
+    t_start = time.monotonic()
+    k = 0
+    while True:
+        wait = t_start + k / HELD_RATE - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        sent.append(bench.publish(T))
+        k += 1
+        last = ctl.latest()
+        if reached is None and last is not None \
+                and np.linalg.norm(robot.fk(last[1])[:3, 3] - target) <= REACHED_M:
+            reached = bench.now()
+        if reached is not None and bench.now() >= reached + held_s * 1e9:
+            break
+        if reached is None and time.monotonic() > t_start + reach_s:
+            break
+    if reached is None:
+        return None, None, sent
+    return reached, len(bench.messages_between(reached, reached + int(held_s * 1e9))), sent
+
+
+def phase_far(bench, robot, config, from_desired, delay_ms, seed):
+    """The paper's target, published once on target_pose from theta(0) on a fresh
+    controller there."""
+    ctl = Controller(bench, config, paper.THETA_0, from_desired, delay_ms, seed, 20.0)
+    try:
+        time.sleep(1.0)               # joint_states at theta(0) reach the node
+        T = robot.fk(paper.THETA_1)
+        t_sent, _ = bench.publish(T)
+        moved = wait_until(lambda: any(np.any(v) for _, _, v, _ in ctl.history()[-50:]), 2.0)
+        if moved:
+            wait_until(lambda: at_rest(ctl, 0.5), 15.0, 0.1)
+        history = [h for h in ctl.history() if h[0] >= t_sent]
+        rejected = ctl.node.rejected
+    finally:
+        ctl.close()
+    q = history[-1][1]
+    dp, dr = pose_errors(T, robot.fk(q))
+    peaks = limit_peaks(robot, history)
+    inside = all(robot.within_limits(x[1], tol=1e-9) for x in history)
+    motion = [x[0] for x in history if np.any(x[2]) or np.any(x[3])]
+    return {"moved": bool(moved), "position_error": float(dp), "orientation_error": float(dr),
+            "reached": bool(dp <= FAR_TOLERANCE and dr <= FAR_TOLERANCE),
+            "max_velocity_ratio": peaks[0], "max_acceleration_ratio": peaks[1],
+            "max_jerk_ratio": peaks[2], "inside_joint_limits": bool(inside),
+            "within_limits": bool(inside and max(peaks) <= 1.0 + LIMIT_SLACK),
+            "rejected": rejected,
+            "motion_s": (motion[-1] - motion[0]) * 1e-9 if motion else 0.0}
+
+
+# -- analysis ------------------------------------------------------------------------------
+
+def arrays(history):
+    t = np.array([h[0] for h in history], dtype=np.int64)
+    return (t, np.array([h[1] for h in history]), np.array([h[2] for h in history]),
+            np.array([h[3] for h in history]))
+
+
+def jerks(t, A):
+    """|jerk| per tick (K-1, n): the change of commanded acceleration per tick."""
+    return np.abs(np.diff(A, axis=0)) / (np.diff(t) * 1e-9)[:, None]
+
+
+def limit_peaks(robot, history):
+    """Largest |v|, |a|, |jerk| / limit over ``history`` (any joint)."""
+    if len(history) < 2:
+        return [0.0, 0.0, 0.0]
+    t, _, V, A = arrays(history)
+    return [float(np.max(np.abs(V) / robot.max_velocity)),
+            float(np.max(np.abs(A) / robot.max_acceleration)),
+            float(np.max(jerks(t, A) / robot.max_jerk))]
+
+
+def sign_changes(A, limit):
+    """Sign changes of each joint's acceleration, skipping |a| under the deadband."""
+    out = []
+    for j in range(A.shape[1]):
+        a = A[:, j]
+        s = np.sign(a[np.abs(a) > SIGN_DEADBAND * limit[j]])
+        out.append(int(np.sum(s[1:] != s[:-1])))
+    return np.array(out)
+
+
+def analyse_circle(robot, T0, sent, t, P, V, A):
+    """The steady circle's figures: from 1 s after the first target to the last."""
     first, last = sent[0][0], sent[-1][0]
-    steady = (ts >= first + 1_000_000_000) & (ts <= last)
-    dt = np.diff(ts) * 1e-9
-    jerk = np.abs(np.diff(A, axis=0)) / dt[:, None]
-    steady_j = steady[1:] & steady[:-1]
+    steady = (t >= first + 1_000_000_000) & (t <= last)
+    ts, As = t[steady], A[steady]
+    seconds = (ts[-1] - ts[0]) * 1e-9
     tips = np.array([robot.fk(q)[:3, 3] for q in P[steady]])
-    t_tips = ts[steady]
-    speed = np.linalg.norm(np.diff(tips, axis=0), axis=1) / (np.diff(t_tips) * 1e-9)
+    speed = np.linalg.norm(np.diff(tips, axis=0), axis=1) / (np.diff(ts) * 1e-9)
     med_speed = float(np.median(speed))
-    # tracking against the latest target sent at or before each tick
     sent_t = np.array([s[0] for s in sent], dtype=np.int64)
     sent_p = np.array([s[1] for s in sent])
-    idx = np.searchsorted(sent_t, t_tips, side="right") - 1
+    idx = np.searchsorted(sent_t, ts, side="right") - 1
     err = np.linalg.norm(tips - sent_p[np.clip(idx, 0, None)], axis=1)
-    # lag: the delay of the target path that best matches the tip
-    rel = (t_tips[::10] - first) * 1e-9
-    lags = np.arange(0.0, 0.2, 0.001)
+    rel = (ts[::10] - first) * 1e-9
+    lags = np.arange(0.0, 0.3, 0.001)
     med = [np.median(np.linalg.norm(tips[::10] - circle_points(T0, rel - lag), axis=1))
            for lag in lags]
+    jerk = jerks(ts, As) / robot.max_jerk
+    changes = sign_changes(As, robot.max_acceleration) / seconds
     return {
-        "ticks": int(np.sum(steady)),
-        "control_period_ms": percentiles(dt * 1e3),
-        "max_velocity_ratio": float(np.max(np.abs(V[steady]) / robot.max_velocity)),
-        "max_acceleration_ratio": float(np.max(np.abs(A[steady]) / robot.max_acceleration)),
-        "max_jerk_ratio": float(np.max(jerk[steady_j] / robot.max_jerk)),
+        "ticks": int(np.sum(steady)), "seconds": float(seconds),
         "stop_and_go_ticks": int(np.sum(speed < 0.2 * med_speed)),
         "tip_speed_median_m_s": med_speed,
         "tracking_mm": percentiles(err * 1e3),
         "lag_ms": float(lags[int(np.argmin(med))] * 1e3),
-        "points_per_message": percentiles(points),
-        "messages": len(points),
-        "series": {"t": ((ts - first) * 1e-9).tolist(), "v": (V / robot.max_velocity).tolist(),
-                   "a": (A / robot.max_acceleration).tolist()},
+        "sign_changes_per_joint_s": changes.tolist(),
+        "sign_changes_per_s": float(np.mean(changes)),
+        "rms_jerk_ratio": float(np.sqrt(np.mean(jerk ** 2))),
+        "rms_jerk_ratio_per_joint": np.sqrt(np.mean(jerk ** 2, axis=0)).tolist(),
+        "peak_acceleration_ratio_per_joint": np.max(np.abs(As) / robot.max_acceleration,
+                                                    axis=0).tolist(),
+        "peak_acceleration_ratio": float(np.max(np.abs(As) / robot.max_acceleration)),
     }
+
+
+def analyse_stop(robot, stop_sent, t, P):
+    """Overshoot past the last target along the target's direction there, and the settled
+    distance; also the largest distance from it after the tip first came within 1 mm."""
+    (t_last, p_last), (_, p_prev) = stop_sent[-1], stop_sent[-2]
+    u = (p_last - p_prev) / np.linalg.norm(p_last - p_prev)
+    after = t >= t_last
+    tips = np.array([robot.fk(q)[:3, 3] for q in P[after]])
+    along = (tips - p_last) @ u
+    dist = np.linalg.norm(tips - p_last, axis=1)
+    near = np.flatnonzero(dist <= 1e-3)
+    return {"overshoot_mm": float(max(0.0, np.max(along)) * 1e3),
+            "settled_error_mm": float(dist[-1] * 1e3),
+            "max_error_after_within_1mm_mm":
+                float(np.max(dist[near[0]:]) * 1e3) if near.size else None}
+
+
+# -- one run -------------------------------------------------------------------------------
+
+def run_case(bench, robot, config, rate, from_desired, delay_ms, args, seed, keep_series):
+    q0 = home(robot)
+    T0 = robot.fk(q0)
+    total = args.seconds + args.held + args.stop + 10
+    ctl = Controller(bench, config, q0, from_desired, delay_ms, seed, total)
+    try:
+        time.sleep(1.0)   # joint_states reach the node; its last motion has ended
+        circle_sent = phase_circle(bench, T0, rate, args.seconds)
+        T_held = circle(T0, (len(circle_sent) - 1) / rate)
+        reached, held_messages, _ = phase_held(bench, robot, ctl, T_held, args.held)
+        k0 = len(circle_sent) - 1
+        stop_sent = paced(rate, int(args.stop * rate),
+                          lambda k: bench.publish(circle(T0, (k0 + k + 1) / rate)))
+        wait_until(lambda: at_rest(ctl), 5.0, 0.05)
+        time.sleep(0.2)
+        history = ctl.history()
+        node = ctl.node
+        rejected, received = node.rejected, node.received
+        delays = np.array(node.delays) * 1e-6
+    finally:
+        ctl.close()
+    t, P, V, A = arrays([h for h in history if h[0] >= circle_sent[0][0]])
+    jerk = jerks(t, A)
+    messages = bench.messages_between(circle_sent[0][0], t[-1])
+    out = {
+        "rate_hz": rate, "bridge": "desired" if from_desired else "measured",
+        "delay_ms": delay_ms, "delivery_seed": seed,
+        "max_velocity_ratio": float(np.max(np.abs(V) / robot.max_velocity)),
+        "max_acceleration_ratio": float(np.max(np.abs(A) / robot.max_acceleration)),
+        "max_jerk_ratio": float(np.max(jerk / robot.max_jerk)),
+        "inside_joint_limits": bool(all(robot.within_limits(q, tol=1e-9) for q in P)),
+        "rejected": rejected, "received": received,
+        "stamp_to_controller_ms": percentiles(delays),
+        "points_per_message": percentiles([m[1] for m in messages]),
+        "messages": len(messages),
+        "held": {"reached": reached is not None,
+                 "messages_per_s": None if reached is None else held_messages / args.held},
+        "stop": analyse_stop(robot, stop_sent, t, P),
+    }
+    out.update(analyse_circle(robot, T0, circle_sent, t, P, V, A))
+    if keep_series:
+        out["series"] = {"t": ((t - t[0]) * 1e-9).tolist(), "v": (V / robot.max_velocity).tolist(),
+                         "a": (A / robot.max_acceleration).tolist()}
+    if robot.name == "seed_7dof" and not args.no_far:
+        out["far"] = phase_far(bench, robot, config, from_desired, delay_ms, seed)
+    return out
 
 
 def service_round_trips(bench, robot, calls, rng):
@@ -196,65 +440,221 @@ def run_robot(name, args, domain):
         if not bench.cli.wait_for_service(timeout_sec=180.0):
             raise RuntimeError(f"the node for {name} did not come up; see {node.log_path}")
         for rate in args.rates:
-            for from_desired in (False, True):
-                mode = "desired" if from_desired else "measured"
-                controller, executor = start_controller(bench, config, home(robot),
-                                                        from_desired, args.seconds)
-                time.sleep(1.0)   # joint_states reach the node; the last motion ends
-                progress(f"{robot.name}: {rate:g} Hz, bridge from the {mode} state, "
-                         f"{args.seconds:g} s")
-                run = stream(bench, robot, controller, rate, args.seconds)
-                run.update(rate_hz=rate, bridge=mode, rejected=controller.rejected)
-                out["runs"].append(run)
-                progress(f"  v {run['max_velocity_ratio']:.3f} a "
-                         f"{run['max_acceleration_ratio']:.3f} j {run['max_jerk_ratio']:.3f} "
-                         f"x limit, stop-and-go {run['stop_and_go_ticks']}, tracking median "
-                         f"{run['tracking_mm']['median']:.2f} max {run['tracking_mm']['max']:.2f}"
-                         f" mm, lag {run['lag_ms']:.0f} ms")
-                executor.shutdown()
-                controller.destroy_node()
-        controller, executor = start_controller(bench, config, home(robot), False, 1.0)
-        time.sleep(1.0)
-        progress(f"{robot.name}: {args.calls} service calls beside get_parameters")
-        out["service"] = service_round_trips(bench, robot, args.calls,
-                                             np.random.default_rng(args.seed))
-        executor.shutdown()
-        controller.destroy_node()
+            for bridge in args.bridges:
+                for delay in args.delays:
+                    seed = args.seed + len(out["runs"])
+                    progress(f"{robot.name}: {rate:g} Hz, bridge from the {bridge} state, "
+                             f"delay 0-{delay:g} ms, {args.seconds:g} s circle")
+                    run = run_case(bench, robot, config, rate, bridge == "desired", delay,
+                                   args, seed, keep_series=not out["runs"])
+                    out["runs"].append(run)
+                    progress("  " + run_summary(run))
+        if args.calls:
+            ctl = Controller(bench, config, home(robot), False, 0, 0, 1.0)
+            time.sleep(1.0)
+            progress(f"{robot.name}: {args.calls} service calls beside get_parameters")
+            out["service"] = service_round_trips(bench, robot, args.calls,
+                                                 np.random.default_rng(args.seed))
+            ctl.close()
         return out
     finally:
         bench.close()
         node.stop(timeout=10.0)
 
 
+def run_summary(run):
+    far = run.get("far")
+    return (f"v {run['max_velocity_ratio']:.3f} a {run['max_acceleration_ratio']:.3f} "
+            f"j {run['max_jerk_ratio']:.3f} x limit, rejected {run['rejected']}, "
+            f"stop-and-go {run['stop_and_go_ticks']}, tracking median "
+            f"{run['tracking_mm']['median']:.2f} max {run['tracking_mm']['max']:.2f} mm, "
+            f"lag {run['lag_ms']:.0f} ms, held {fmt(run['held']['messages_per_s'], 1)}/s, "
+            f"overshoot {run['stop']['overshoot_mm']:.2f} mm"
+            + (f", far {'reached' if far['reached'] else 'not reached'}" if far else ""))
+
+
+# -- the report ----------------------------------------------------------------------------
+
+def fmt(x, digits=2):
+    return "—" if x is None else f"{x:.{digits}f}"
+
+
+def baseline_runs(path):
+    """{(robot, rate, bridge, delay): run} of an earlier report."""
+    if not path:
+        return {}
+    with open(path) as f:
+        report = json.load(f)
+    return {(r["robot"], run["rate_hz"], run["bridge"], run["delay_ms"]): run
+            for r in report["robots"] for run in r["runs"]}
+
+
+def checks(robot, run, base):
+    """{target key: True / False} for the targets that apply to this run."""
+    out = {"limits": max(run["max_velocity_ratio"], run["max_acceleration_ratio"],
+                         run["max_jerk_ratio"]) <= 1.0 + LIMIT_SLACK
+           and run["inside_joint_limits"],
+           "rejected": run["rejected"] == 0,
+           "stop_and_go": run["stop_and_go_ticks"] == 0,
+           "peak_a": run["peak_acceleration_ratio"] <= 0.2,
+           "held": run["held"]["messages_per_s"] == 0,
+           "overshoot": run["stop"]["overshoot_mm"] <= 1.0}
+    tr = run["tracking_mm"]
+    if run["delay_ms"] == 0:
+        out["tracking_0"] = tr["median"] <= 3.0 and tr["max"] <= 6.0 and run["lag_ms"] <= 40
+    if run["delay_ms"] == 50:
+        out["tracking_50"] = tr["median"] <= 5.0
+    if base is not None:
+        out["smooth"] = (run["rms_jerk_ratio"] <= base["rms_jerk_ratio"] / 3
+                         and run["sign_changes_per_s"] <= base["sign_changes_per_s"] / 3)
+    if "far" in run:
+        out["far"] = run["far"]["reached"] and run["far"]["within_limits"]
+    return out
+
+
+def mark(ok):
+    return "" if ok is None or ok else " ✗"
+
+
 def markdown(report):
+    base_runs = baseline_runs(report["settings"].get("baseline"))
     lines = [f"# Teleop benchmark ({report['date']})", "", f"Command: `{report['command']}`  ",
              f"Machine: {report['machine']}  ",
              f"Load average at start / end: {report['load_start']} / {report['load_end']}"
              + (f" (plus {report['settings']['load']} busy processes)"
-                if report["settings"]["load"] else ""),
-             "", "| robot | rate | bridge | max v/limit | max a/limit | max jerk/limit "
-             "| stop-and-go ticks | tracking median / max mm | lag ms | points/msg median "
-             "(max) | stamp-to-controller delay median / p99 / max ms | rejected |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                if report["settings"]["load"] else "") + "  ",
+             f"Baseline (today's) for the relative targets: "
+             f"{report['settings'].get('baseline') or 'none: these figures are today’s'}",
+             "", "Delay: each message handed to the controller after a uniform draw in "
+             "[0, delay] ms, order kept. ✗: the issue's target (second row) is missed.", ""]
+    head = ["robot", "rate", "bridge", "delay ms", "max v / a / jerk × limit", "rejected",
+            "stop-and-go ticks", "tracking median / max mm", "lag ms",
+            "a sign changes /joint/s", "RMS jerk × limit", "peak |a| circle × limit (worst "
+            "joint)", "held msgs/s", "overshoot mm", "far target"]
+    target_row = ["target", "", "", "", "≤ 1.0", "0", "0", "0 ms: ≤ 3 / ≤ 6; 50 ms: ≤ 5",
+                  "0 ms: ≤ 40", "≤ ⅓ today's", "≤ ⅓ today's", "≤ 0.2", "0", "≤ 1",
+                  "reached, within the limits"]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+              "| " + " | ".join(f"**{x}**" if x else "" for x in target_row) + " |"]
+    verdicts = {k: [] for k, _, _ in TARGETS}
     for r in report["robots"]:
         for run in r["runs"]:
-            lines.append(
-                f"| {r['robot']} | {run['rate_hz']:g} Hz | {run['bridge']} "
-                f"| {run['max_velocity_ratio']:.3f} | {run['max_acceleration_ratio']:.3f} "
-                f"| {run['max_jerk_ratio']:.3f} | {run['stop_and_go_ticks']} of {run['ticks']} "
-                f"| {run['tracking_mm']['median']:.2f} / {run['tracking_mm']['max']:.2f} "
-                f"| {run['lag_ms']:.0f} | {run['points_per_message']['median']:.0f} "
-                f"({run['points_per_message']['max']:.0f}) | {run['delay_ms']['median']:.1f} / "
-                f"{run['delay_ms']['p99']:.1f} / {run['delay_ms']['max']:.1f} "
-                f"| {run['rejected']} |")
-    lines += ["", "| robot | SolveIK with trajectory median / p99 ms "
-              "| get_parameters (transport) median / p99 ms | p99 difference ms |",
+            base = base_runs.get((r["robot"], run["rate_hz"], run["bridge"], run["delay_ms"]))
+            ok = checks(r["robot"], run, base)
+            for k, v in ok.items():
+                verdicts[k].append((v, r["robot"], run))
+            tr = run["tracking_mm"]
+            track_ok = ok.get("tracking_0", ok.get("tracking_50"))
+            far = run.get("far")
+            far_text = "—" if far is None else (
+                ("reached" if far["reached"] else "not reached") + ", "
+                + ("within" if far["within_limits"] else "outside") + " the limits"
+                + mark(ok["far"]))
+            held = run["held"]["messages_per_s"]
+            lines.append("| " + " | ".join([
+                r["robot"], f"{run['rate_hz']:g} Hz", run["bridge"], f"{run['delay_ms']:g}",
+                f"{run['max_velocity_ratio']:.3f} / {run['max_acceleration_ratio']:.3f} / "
+                f"{run['max_jerk_ratio']:.3f}{mark(ok['limits'])}",
+                f"{run['rejected']} of {run['received']}{mark(ok['rejected'])}",
+                f"{run['stop_and_go_ticks']} of {run['ticks']}{mark(ok['stop_and_go'])}",
+                f"{tr['median']:.2f} / {tr['max']:.2f}{mark(track_ok)}",
+                f"{run['lag_ms']:.0f}{mark(ok.get('tracking_0'))}",
+                f"{run['sign_changes_per_s']:.1f}{mark(ok.get('smooth'))}",
+                f"{run['rms_jerk_ratio']:.3f}{mark(ok.get('smooth'))}",
+                f"{run['peak_acceleration_ratio']:.3f}{mark(ok['peak_a'])}",
+                ("not reached ✗" if held is None else f"{held:.1f}{mark(ok['held'])}"),
+                f"{run['stop']['overshoot_mm']:.2f}{mark(ok['overshoot'])}", far_text]) + " |")
+    lines += ["", "## The issue's targets", "", "| target | required | measured | met |",
               "|---|---|---|---|"]
+    for key, what, required in TARGETS:
+        lines.append(f"| {what} | {required} | {summary(key, verdicts[key])} | "
+                     f"{met(verdicts[key])} |")
+    lines += ["", "## Per run: delivery, messages, stop, far target", "",
+              "| robot | rate | bridge | delay ms | stamp→controller median / p99 / max ms "
+              "| messages | points/msg median (max) | settled after the stop mm "
+              "| far: position / orientation error, max v / a / jerk × limit, motion s |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for r in report["robots"]:
-        s, b = r["service"]["solve_ik_with_trajectory_ms"], r["service"]["get_parameters_ms"]
-        lines.append(f"| {r['robot']} | {s['median']:.2f} / {s['p99']:.2f} "
-                     f"| {b['median']:.2f} / {b['p99']:.2f} | {s['p99'] - b['p99']:+.2f} |")
+        for run in r["runs"]:
+            d, pts, far = run["stamp_to_controller_ms"], run["points_per_message"], \
+                run.get("far")
+            far_text = "—" if far is None else (
+                f"{far['position_error']:.2g} / {far['orientation_error']:.2g}, "
+                f"{far['max_velocity_ratio']:.3f} / {far['max_acceleration_ratio']:.3f} / "
+                f"{far['max_jerk_ratio']:.3f}, {far['motion_s']:.2f}")
+            lines.append(
+                f"| {r['robot']} | {run['rate_hz']:g} Hz | {run['bridge']} | "
+                f"{run['delay_ms']:g} | {fmt(d.get('median'), 1)} / {fmt(d.get('p99'), 1)} / "
+                f"{fmt(d.get('max'), 1)} | {run['messages']} | {fmt(pts.get('median'), 0)} "
+                f"({fmt(pts.get('max'), 0)}) | {run['stop']['settled_error_mm']:.2f} | "
+                f"{far_text} |")
+    services = [r for r in report["robots"] if "service" in r]
+    if services:
+        lines += ["", "| robot | SolveIK with trajectory median / p99 ms "
+                  "| get_parameters (transport) median / p99 ms | p99 difference ms |",
+                  "|---|---|---|---|"]
+        for r in services:
+            s, b = r["service"]["solve_ik_with_trajectory_ms"], r["service"]["get_parameters_ms"]
+            lines.append(f"| {r['robot']} | {s['median']:.2f} / {s['p99']:.2f} "
+                         f"| {b['median']:.2f} / {b['p99']:.2f} | {s['p99'] - b['p99']:+.2f} |")
     return "\n".join(lines) + "\n"
+
+
+def summary(key, verdicts):
+    """The worst figure over the runs a target applies to, and where."""
+    if not verdicts:
+        return "no run (needs --baseline)" if key == "smooth" else "no run"
+    runs = [(robot, run) for _, robot, run in verdicts]
+
+    def where(robot, run):
+        return f"{robot} {run['rate_hz']:g} Hz {run['bridge']} {run['delay_ms']:g} ms"
+
+    def worst(f):
+        robot, run = max(runs, key=lambda x: f(x[1]))
+        return f(run), where(robot, run)
+    if key == "limits":
+        v, w = worst(lambda r: r["max_velocity_ratio"])
+        a, _ = worst(lambda r: r["max_acceleration_ratio"])
+        j, wj = worst(lambda r: r["max_jerk_ratio"])
+        return f"worst v {v:.3f}, a {a:.3f}, jerk {j:.3f}× ({wj})"
+    if key == "rejected":
+        n, w = worst(lambda r: r["rejected"])
+        return f"{sum(r['rejected'] for _, r in runs)} in all; worst {n} ({w})"
+    if key == "stop_and_go":
+        n, w = worst(lambda r: r["stop_and_go_ticks"])
+        return f"worst {n} ticks ({w})"
+    if key in ("tracking_0", "tracking_50"):
+        m, w = worst(lambda r: r["tracking_mm"]["median"])
+        mx, _ = worst(lambda r: r["tracking_mm"]["max"])
+        lag, _ = worst(lambda r: r["lag_ms"])
+        return (f"median up to {m:.2f} mm ({w}), max up to {mx:.2f} mm"
+                + (f", lag up to {lag:.0f} ms" if key == "tracking_0" else ""))
+    if key == "peak_a":
+        a, w = worst(lambda r: r["peak_acceleration_ratio"])
+        return f"worst {a:.3f}× ({w})"
+    if key == "smooth":
+        return f"{sum(v for v, _, _ in verdicts)} of {len(verdicts)} runs"
+    if key == "held":
+        unreached = sum(r["held"]["messages_per_s"] is None for _, r in runs)
+        rates = [r["held"]["messages_per_s"] for _, r in runs
+                 if r["held"]["messages_per_s"] is not None]
+        return (f"{min(rates):.1f}–{max(rates):.1f} per second" if rates else "") + (
+            f"; not reached in {unreached} runs" if unreached else "")
+    if key == "overshoot":
+        o, w = worst(lambda r: r["stop"]["overshoot_mm"])
+        return f"worst {o:.2f} mm ({w})"
+    if key == "far":
+        reached = sum(r["far"]["reached"] for _, r in runs)
+        inside = sum(r["far"]["within_limits"] for _, r in runs)
+        return f"reached in {reached} of {len(runs)} runs, within the limits in {inside}"
+    return ""
+
+
+def met(verdicts):
+    if not verdicts:
+        return "—"
+    good = sum(v for v, _, _ in verdicts)
+    return "yes" if good == len(verdicts) else f"no ({good} of {len(verdicts)} runs)"
 
 
 def plot(report, path):
@@ -280,7 +680,8 @@ def plot(report, path):
     ax[1].set_ylabel("|a| / limit")
     ax[1].set_xlabel("s since the first target")
     ax[0].set_title(f"{r['robot']}: commanded by the mock controller, {run['rate_hz']:g} Hz "
-                    f"teleop, bridge from the {run['bridge']} state (each joint a line)")
+                    f"teleop, bridge from the {run['bridge']} state, delay 0-"
+                    f"{run['delay_ms']:g} ms (each joint a line)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     progress(f"wrote {path}")
@@ -289,16 +690,37 @@ def plot(report, path):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robots", default="panda,seed_7dof")
-    ap.add_argument("--rates", default="50,100")
-    ap.add_argument("--seconds", type=float, default=20.0)
-    ap.add_argument("--calls", type=int, default=500)
+    ap.add_argument("--rates", default="50,100", help="target rates [Hz]")
+    ap.add_argument("--bridges", default="measured,desired",
+                    help="the controller's bridge modes: measured, desired "
+                         "(interpolate_from_desired_state)")
+    ap.add_argument("--delays", default="0,20,50,100",
+                    help="delivery delays [ms]: each message uniform in [0, value]")
+    ap.add_argument("--seconds", type=float, default=12.0, help="circle length [s]")
+    ap.add_argument("--held", type=float, default=2.0, help="held phase, once reached [s]")
+    ap.add_argument("--stop", type=float, default=1.5,
+                    help="the circle resumed before the stream stops [s]")
+    ap.add_argument("--no-far", action="store_true", help="skip the far-target phase")
+    ap.add_argument("--quick", action="store_true",
+                    help="6 s circles, no service calls (32 runs, about 10 minutes)")
+    ap.add_argument("--calls", type=int, default=300, help="service calls (0: none)")
+    ap.add_argument("--baseline", default=None, metavar="JSON",
+                    help="an earlier run's report: today's figures for the relative targets")
     ap.add_argument("--load", type=int, default=0, help="busy processes during the run")
-    ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=3, help="seeds the delays and the calls")
     ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
                     help="a node parameter to override, e.g. trajectory.replan_lead:=0.03")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
+    if args.quick:
+        args.seconds, args.calls = 6.0, 0
     args.rates = [float(x) for x in args.rates.split(",")]
+    args.delays = [float(x) for x in args.delays.split(",")]
+    args.bridges = [x for x in args.bridges.split(",") if x]
+    if any(b not in ("measured", "desired") for b in args.bridges):
+        ap.error("--bridges takes measured and/or desired")
+    if args.seconds < 2.0:
+        ap.error("--seconds must be at least 2 (the steady part starts after 1 s)")
     os.makedirs(args.out, exist_ok=True)
     stop = multiprocessing.Event()
     burners = [multiprocessing.Process(target=burn, args=(stop,), daemon=True)
