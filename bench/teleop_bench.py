@@ -26,7 +26,8 @@ Per run:
 - the largest commanded |v|, |a|, |jerk| against the limits from the first target to the
   end of the stop phase (jerk: the change of commanded acceleration per control tick);
 - trajectories the controller rejected (delivered after their own end);
-- on the steady circle: stop-and-go ticks (tip speed under 20 % of its median), tracking
+- on the steady circle: stop-and-go ticks (commanded tip speed under 20 % of the target's,
+  7.9 cm/s; the controller's cycles lie on a 2 ms grid, see the mock controller), tracking
   (commanded tip to the latest target sent: median, max; the lag that best aligns the tip
   with the target path), acceleration sign changes per joint per second (ticks with
   |a| under 1e-6 of the limit skipped), RMS jerk (jerk / limit over joints and ticks) and
@@ -60,8 +61,9 @@ if __package__ in (None, ""):          # run as a script: the repository root fi
 
 import numpy as np  # noqa: E402
 
-from bench.common import (RESULTS, circle, circle_points, home, joint_range,  # noqa: E402
-                          load_average, local_dds, percentiles, report_header, write_report)
+from bench.common import (RADIUS, RESULTS, TURN_HZ, circle, circle_points,  # noqa: E402
+                          home, joint_range, load_average, local_dds, percentiles,
+                          report_header, write_report)
 from bench.common import progress as _progress  # noqa: E402
 from bench.harness import BenchClient, NodeProcess, pose_stamped  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
@@ -77,6 +79,7 @@ REACHED_M = 1e-3               # the held target counts as reached within this [
 FAR_TOLERANCE = 1e-4           # far target reached: position [m] and orientation [rad]
 LIMIT_SLACK = 5e-4             # a ratio that prints as 1.000 is within the limit
 SIGN_DEADBAND = 1e-6           # |a| / limit under this has no sign
+CIRCLE_SPEED = 2 * np.pi * RADIUS * TURN_HZ    # the target's speed on the circle [m/s]
 
 # The targets, in the order of the summary table.
 TARGETS = [
@@ -320,7 +323,7 @@ def analyse_circle(robot, T0, sent, t, P, V, A):
     changes = sign_changes(As, robot.max_acceleration) / seconds
     return {
         "ticks": int(np.sum(steady)), "seconds": float(seconds),
-        "stop_and_go_ticks": int(np.sum(speed < 0.2 * med_speed)),
+        "stop_and_go_ticks": int(np.sum(speed < 0.2 * CIRCLE_SPEED)),
         "tip_speed_median_m_s": med_speed,
         "tracking_mm": percentiles(err * 1e3),
         "lag_ms": float(lags[int(np.argmin(med))] * 1e3),

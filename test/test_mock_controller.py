@@ -270,3 +270,22 @@ def test_the_report_is_published_with_the_peaks_since_the_start(context):
         executor.shutdown()
         listener.destroy_node()
         ctl.destroy_node()
+
+
+def test_a_late_timer_runs_the_cycles_it_missed(context):
+    """The cycles lie on a 2 ms grid whenever the timer fires: a callback 7 ms late runs
+    the three cycles it missed; after a stall of over MAX_CATCH_UP cycles the grid
+    restarts."""
+    from ros2_residual_ik.ros.mock_controller import MAX_CATCH_UP
+    ctl = controller(context, history_length=100)
+    try:
+        t0 = 1000 * 10**9
+        for t in (t0, t0 + 7 * MS, t0 + 7 * MS, t0 + 9 * MS):
+            ctl._update(t)
+        stall = t0 + 8 * MS + (MAX_CATCH_UP + 1) * 2 * MS
+        ctl._update(stall)
+        ctl._update(stall + 3 * MS)
+        times = [h[0] - t0 for h in ctl.history]
+        assert times == [0, 2 * MS, 4 * MS, 6 * MS, 8 * MS, stall - t0, stall - t0 + 2 * MS]
+    finally:
+        ctl.destroy_node()

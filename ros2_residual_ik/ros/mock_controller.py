@@ -49,6 +49,7 @@ from ..jtc_model import JointTrajectoryControllerModel, Message, TrajectoryRejec
 from . import parameters
 
 NODE_NAME = "mock_joint_trajectory_controller"
+MAX_CATCH_UP = 250     # control cycles a late timer callback runs at most (0.5 s at 500 Hz)
 
 
 def _seed(v) -> Optional[str]:
@@ -104,7 +105,8 @@ class Report:
 
 
 class MockJointTrajectoryController(Node):
-    """The controller model on a timer at ``update_rate``, fed by ``joint_trajectory``.
+    """The controller model at ``update_rate`` (a timer, its cycles on a fixed grid), fed
+    by ``joint_trajectory``.
     ``history`` keeps the last ``history_length`` commanded states (time [ns], position,
     velocity, acceleration) for benchmarks and tests."""
 
@@ -170,6 +172,8 @@ class MockJointTrajectoryController(Node):
             depth=1, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._published: Optional[Report] = None
+        self._period = int(round(1e9 / values["update_rate"]))   # [ns]
+        self._tick: Optional[int] = None   # the last control cycle's time [ns]
         self.create_timer(1.0 / values["update_rate"], self._update)
         self.create_timer(1.0 / values["state_publish_rate"], self._publish_state)
         self._peak = np.zeros(3)           # largest |v|, |a|, |jerk| / limit of the motion
@@ -221,7 +225,22 @@ class MockJointTrajectoryController(Node):
                 throttle_duration_sec=1.0)
 
     def _update(self, now: Optional[int] = None) -> None:
+        """The control cycles due by ``now`` [ns], on a fixed grid of the update period:
+        a timer callback that comes late (a busy process) runs the cycles it missed, so
+        the commanded state is sampled as a real-time loop samples it. After a gap of
+        more than ``MAX_CATCH_UP`` cycles (a stall, a clock jump) the grid restarts at
+        ``now``."""
         now = self._now() if now is None else now
+        last = self._tick
+        if last is not None and 0 <= now - last <= MAX_CATCH_UP * self._period:
+            ticks = range(last + self._period, now + 1, self._period)
+        else:
+            ticks = (now,)
+        for t in ticks:
+            self._cycle(t)
+            self._tick = t
+
+    def _cycle(self, now: int) -> None:
         while True:
             with self._lock:
                 if not self._waiting or self._waiting[0][0] > now:
