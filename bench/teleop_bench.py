@@ -7,12 +7,14 @@ that delivers each message late.
     .venv/bin/python bench/teleop_bench.py --quick          # 6 s circles, no service calls
     .venv/bin/python bench/teleop_bench.py --robots seed_7dof --rates 50 --delays 0,50
     .venv/bin/python bench/teleop_bench.py --baseline bench/results/teleop_bench-X.json
+    .venv/bin/python bench/teleop_bench.py --render NEW.json --baseline X.json   # no run
 
 For each robot the IK node runs as a subprocess (its defaults, config/<robot>.yaml) in a DDS
 domain of its own. This process runs the mock controller (ros2_residual_ik.ros.mock_controller,
 joint_states at 100 Hz from its command) with a delivery delay drawn uniformly in
-[0, --delays] ms per message, order kept. One run per (robot, target rate, bridge mode,
-delay), each from home on a fresh controller, in phases:
+[0, --delays] ms per message, order kept, counted from the controller's receipt (on top of
+the transport) or, with --delay-from stamp, from the node's stamp. One run per (robot,
+target rate, bridge mode, delay), each from home on a fresh controller, in phases:
 
 1. circle: target_pose along a 5 cm circle at 0.25 Hz (7.9 cm/s at the tip) for --seconds;
    the steady part is from 1 s after the first target to the last;
@@ -142,7 +144,8 @@ class Bench(BenchClient):
 class Controller:
     """A mock controller of this process, spinning on its own thread."""
 
-    def __init__(self, bench, robot_file, q0, from_desired, delay_ms, seed, seconds):
+    def __init__(self, bench, robot_file, q0, from_desired, delay_ms, seed, seconds,
+                 delay_from="receipt"):
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
         from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
@@ -153,7 +156,8 @@ class Controller:
             Parameter("history_length", value=int(600 * (seconds + 5))),
             Parameter("delivery_delay", value=0.0),
             Parameter("delivery_delay_max", value=float(delay_ms) * 1e-3),
-            Parameter("delivery_seed", value=int(seed))])
+            Parameter("delivery_seed", value=int(seed)),
+            Parameter("delivery_delay_from", value=delay_from)])
         self.executor = SingleThreadedExecutor(context=bench.ctx)
         self.executor.add_node(self.node)
         threading.Thread(target=self.executor.spin, daemon=True).start()
@@ -240,10 +244,11 @@ def phase_held(bench, robot, ctl, T, held_s, reach_s=3.0):
     return reached, len(bench.messages_between(reached, reached + int(held_s * 1e9))), sent
 
 
-def phase_far(bench, robot, config, from_desired, delay_ms, seed):
+def phase_far(bench, robot, config, from_desired, delay_ms, seed, args):
     """The paper's target, published once on target_pose from theta(0) on a fresh
     controller there."""
-    ctl = Controller(bench, config, paper.THETA_0, from_desired, delay_ms, seed, 20.0)
+    ctl = Controller(bench, config, paper.THETA_0, from_desired, delay_ms, seed, 20.0,
+                     args.delay_from)
     try:
         time.sleep(1.0)               # joint_states at theta(0) reach the node
         T = robot.fk(paper.THETA_1)
@@ -359,7 +364,7 @@ def run_case(bench, robot, config, rate, from_desired, delay_ms, args, seed, kee
     q0 = home(robot)
     T0 = robot.fk(q0)
     total = args.seconds + args.held + args.stop + 10
-    ctl = Controller(bench, config, q0, from_desired, delay_ms, seed, total)
+    ctl = Controller(bench, config, q0, from_desired, delay_ms, seed, total, args.delay_from)
     try:
         time.sleep(1.0)   # joint_states reach the node; its last motion has ended
         circle_sent = phase_circle(bench, T0, rate, args.seconds)
@@ -399,7 +404,7 @@ def run_case(bench, robot, config, rate, from_desired, delay_ms, args, seed, kee
         out["series"] = {"t": ((t - t[0]) * 1e-9).tolist(), "v": (V / robot.max_velocity).tolist(),
                          "a": (A / robot.max_acceleration).tolist()}
     if robot.name == "seed_7dof" and not args.no_far:
-        out["far"] = phase_far(bench, robot, config, from_desired, delay_ms, seed)
+        out["far"] = phase_far(bench, robot, config, from_desired, delay_ms, seed, args)
     return out
 
 
@@ -508,8 +513,9 @@ def checks(robot, run, base):
     if run["delay_ms"] == 50:
         out["tracking_50"] = tr["median"] <= 5.0
     if base is not None:
-        out["smooth"] = (run["rms_jerk_ratio"] <= base["rms_jerk_ratio"] / 3
-                         and run["sign_changes_per_s"] <= base["sign_changes_per_s"] / 3)
+        out["smooth_rms"] = run["rms_jerk_ratio"] <= base["rms_jerk_ratio"] / 3
+        out["smooth_sign"] = run["sign_changes_per_s"] <= base["sign_changes_per_s"] / 3
+        out["smooth"] = out["smooth_rms"] and out["smooth_sign"]
     if "far" in run:
         out["far"] = run["far"]["reached"] and run["far"]["within_limits"]
     return out
@@ -529,7 +535,9 @@ def markdown(report):
              f"Baseline (today's) for the relative targets: "
              f"{report['settings'].get('baseline') or 'none: these figures are today’s'}",
              "", "Delay: each message handed to the controller after a uniform draw in "
-             "[0, delay] ms, order kept. ✗: the issue's target (second row) is missed.", ""]
+             f"[0, delay] ms from its {report['settings'].get('delay_from', 'receipt')}, "
+             "order kept (the transport's own delay is in the stamp→controller column "
+             "below). ✗: the issue's target (second row) is missed.", ""]
     head = ["robot", "rate", "bridge", "delay ms", "max v / a / jerk × limit", "rejected",
             "stop-and-go ticks", "tracking median / max mm", "lag ms",
             "a sign changes /joint/s", "RMS jerk × limit", "peak |a| circle × limit (worst "
@@ -545,7 +553,7 @@ def markdown(report):
             base = base_runs.get((r["robot"], run["rate_hz"], run["bridge"], run["delay_ms"]))
             ok = checks(r["robot"], run, base)
             for k, v in ok.items():
-                verdicts[k].append((v, r["robot"], run))
+                verdicts.setdefault(k, []).append((v, r["robot"], run))
             tr = run["tracking_mm"]
             track_ok = ok.get("tracking_0", ok.get("tracking_50"))
             far = run.get("far")
@@ -562,8 +570,8 @@ def markdown(report):
                 f"{run['stop_and_go_ticks']} of {run['ticks']}{mark(ok['stop_and_go'])}",
                 f"{tr['median']:.2f} / {tr['max']:.2f}{mark(track_ok)}",
                 f"{run['lag_ms']:.0f}{mark(ok.get('tracking_0'))}",
-                f"{run['sign_changes_per_s']:.1f}{mark(ok.get('smooth'))}",
-                f"{run['rms_jerk_ratio']:.3f}{mark(ok.get('smooth'))}",
+                f"{run['sign_changes_per_s']:.1f}{mark(ok.get('smooth_sign'))}",
+                f"{run['rms_jerk_ratio']:.3f}{mark(ok.get('smooth_rms'))}",
                 f"{run['peak_acceleration_ratio']:.3f}{mark(ok['peak_a'])}",
                 ("not reached ✗" if held is None else f"{held:.1f}{mark(ok['held'])}"),
                 f"{run['stop']['overshoot_mm']:.2f}{mark(ok['overshoot'])}", far_text]) + " |")
@@ -636,7 +644,8 @@ def summary(key, verdicts):
         a, w = worst(lambda r: r["peak_acceleration_ratio"])
         return f"worst {a:.3f}× ({w})"
     if key == "smooth":
-        return f"{sum(v for v, _, _ in verdicts)} of {len(verdicts)} runs"
+        return (f"both at most a third of today's in {sum(v for v, _, _ in verdicts)} of "
+                f"{len(verdicts)} runs")
     if key == "held":
         unreached = sum(r["held"]["messages_per_s"] is None for _, r in runs)
         rates = [r["held"]["messages_per_s"] for _, r in runs
@@ -699,22 +708,34 @@ def main(argv=None):
                          "(interpolate_from_desired_state)")
     ap.add_argument("--delays", default="0,20,50,100",
                     help="delivery delays [ms]: each message uniform in [0, value]")
+    ap.add_argument("--delay-from", choices=("receipt", "stamp"), default="receipt",
+                    help="the delay counts from the controller's receipt (added to the "
+                         "transport) or from the node's stamp (the whole link's delay)")
     ap.add_argument("--seconds", type=float, default=12.0, help="circle length [s]")
     ap.add_argument("--held", type=float, default=2.0, help="held phase, once reached [s]")
     ap.add_argument("--stop", type=float, default=1.5,
                     help="the circle resumed before the stream stops [s]")
     ap.add_argument("--no-far", action="store_true", help="skip the far-target phase")
     ap.add_argument("--quick", action="store_true",
-                    help="6 s circles, no service calls (32 runs, about 10 minutes)")
+                    help="6 s circles, no service calls (32 runs, about 7 minutes)")
     ap.add_argument("--calls", type=int, default=300, help="service calls (0: none)")
     ap.add_argument("--baseline", default=None, metavar="JSON",
                     help="an earlier run's report: today's figures for the relative targets")
+    ap.add_argument("--render", default=None, metavar="JSON",
+                    help="no run: print the tables of an earlier run's report (with "
+                         "--baseline, against that one)")
     ap.add_argument("--load", type=int, default=0, help="busy processes during the run")
     ap.add_argument("--seed", type=int, default=3, help="seeds the delays and the calls")
     ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
                     help="a node parameter to override, e.g. trajectory.replan_lead:=0.03")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
+    if args.render:
+        with open(args.render) as f:
+            report = json.load(f)
+        report["settings"]["baseline"] = args.baseline
+        print(markdown(report))
+        return 0
     if args.quick:
         args.seconds, args.calls = 6.0, 0
     args.rates = [float(x) for x in args.rates.split(",")]

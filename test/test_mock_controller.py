@@ -289,3 +289,24 @@ def test_a_late_timer_runs_the_cycles_it_missed(context):
         assert times == [0, 2 * MS, 4 * MS, 6 * MS, 8 * MS, stall - t0, stall - t0 + 2 * MS]
     finally:
         ctl.destroy_node()
+
+
+def test_a_delay_from_the_stamp_counts_the_transport_in(context):
+    """delivery_delay_from: stamp, 50 ms: a message 30 ms in transit is handed over 20 ms
+    after receipt, one 80 ms in transit at receipt (never before), one without a stamp
+    50 ms after receipt."""
+    t0 = 1000 * 10**9
+    ctl = controller(context, delivery_delay=0.05, delivery_delay_from="stamp",
+                     history_length=100)
+    try:
+        robot = ctl.robot
+        for k, transit in enumerate((30 * MS, 80 * MS)):
+            r = t0 + k * 200 * MS
+            ctl._on_trajectory(stamped_move(robot, robot.mid, 0.001, 1.0, r - transit), now=r)
+            drive(ctl, r, 0.2)
+        ctl._on_trajectory(one_joint_move(robot, robot.mid, 0.001, 1.0), now=t0 + 400 * MS)
+        drive(ctl, t0 + 400 * MS, 0.2)
+        handed = [h - r for _, r, h in ctl.deliveries]
+        assert handed == [20 * MS, 0, 50 * MS]
+    finally:
+        ctl.destroy_node()

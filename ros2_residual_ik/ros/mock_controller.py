@@ -16,9 +16,11 @@ Interfaces: subscribes ``joint_trajectory`` (trajectory_msgs/JointTrajectory); p
 A slow link: with ``delivery_delay`` [s] each message reaches the controller model that long
 after it was received, or a uniform draw in [``delivery_delay``, ``delivery_delay_max``]
 when the max is larger (``delivery_seed`` seeds it); order is kept, each message handed
-over at max(the previous hand-over, receipt + delay). The controller's checks (a stamped
-trajectory that ends in the past is rejected) see the hand-over time, as JTC sees its
-callback's.
+over at max(the previous hand-over, receipt + delay). With ``delivery_delay_from: stamp``
+the delay counts from the header stamp instead (stamp 0: from receipt), never before
+receipt: the link's whole delay is then the draw, or the transport where that is longer.
+The controller's checks (a stamped trajectory that ends in the past is rejected) see the
+hand-over time, as JTC sees its callback's.
 
 With ``report_period`` > 0 it logs its report (``Report``) when the report changes: at once
 when the arm starts or comes to rest, at most once per ``report_period`` while trajectories
@@ -124,6 +126,8 @@ class MockJointTrajectoryController(Node):
                "delivery_delay_max": (0.0, "if above delivery_delay: the delay is uniform "
                                            "in [delivery_delay, this] [s]"),
                "delivery_seed": (0, "seed of the uniform delays"),
+               "delivery_delay_from": ("receipt", "the delay counts from the message's "
+                                                  "receipt or its header stamp (stamp)"),
                "report_period": (0.0, "log the report (trajectories, motion, largest "
                                       "commanded |v|, |a|, |jerk| against the limits) when "
                                       "it changes, at most this often while it keeps "
@@ -138,7 +142,8 @@ class MockJointTrajectoryController(Node):
                             ("state_publish_rate", parameters.positive),
                             ("delivery_delay", parameters.non_negative),
                             ("delivery_delay_max", parameters.non_negative),
-                            ("delivery_seed", _seed)):
+                            ("delivery_seed", _seed),
+                            ("delivery_delay_from", parameters.one_of("receipt", "stamp"))):
             error = check(values[name])
             if error:
                 raise ConfigError(error, name)
@@ -161,11 +166,13 @@ class MockJointTrajectoryController(Node):
         self._rng = np.random.default_rng(int(values["delivery_seed"]))
         self._waiting: deque = deque()    # (hand-over, receipt, Message), in order
         self._last_delivery = 0
+        self._from_stamp = values["delivery_delay_from"] == "stamp"
         if hi > 0:
             self.get_logger().info(
                 "each trajectory reaches the controller "
                 + (f"{lo:g} s" if hi == lo else f"uniform {lo:g}-{hi:g} s")
-                + " after receipt (order kept)")
+                + (" after its stamp" if self._from_stamp else " after receipt")
+                + " (order kept)")
         self.create_subscription(JointTrajectory, "joint_trajectory", self._on_trajectory, 10)
         self._state_pub = self.create_publisher(JointState, "joint_states", 10)
         self._report_pub = self.create_publisher(String, "~/report", QoSProfile(
@@ -199,7 +206,8 @@ class MockJointTrajectoryController(Node):
         delay = lo if hi == lo else int(self._rng.integers(lo, hi + 1))
         with self._lock:
             self.received += 1
-            at = max(self._last_delivery, now + delay)
+            start = message.stamp if self._from_stamp and message.stamp else now
+            at = max(self._last_delivery, now, start + delay)
             self._last_delivery = at
             if at > now or self._waiting:
                 self._waiting.append((at, now, message))
@@ -283,7 +291,8 @@ class MockJointTrajectoryController(Node):
         if report != self._published:
             self._published = report
             self._report_pub.publish(String(data=json.dumps(dict(
-                report.as_dict(), delivery_delay=[x * 1e-9 for x in self.delivery_delay]))))
+                report.as_dict(), delivery_delay=[x * 1e-9 for x in self.delivery_delay],
+                delivery_delay_from="stamp" if self._from_stamp else "receipt"))))
         if self._report_period <= 0 or report.line() == (last.line() if last else None):
             return None
         if (last is not None and (report.moving, report.motions) == (last.moving, last.motions)
