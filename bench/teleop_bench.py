@@ -6,8 +6,7 @@ that delivers each message late.
     .venv/bin/python bench/teleop_bench.py                  # panda + seed_7dof, 32 runs
     .venv/bin/python bench/teleop_bench.py --quick          # 6 s circles, no service calls
     .venv/bin/python bench/teleop_bench.py --robots seed_7dof --rates 50 --delays 0,50
-    .venv/bin/python bench/teleop_bench.py --baseline bench/results/teleop_bench-X.json
-    .venv/bin/python bench/teleop_bench.py --render NEW.json --baseline X.json   # no run
+    .venv/bin/python bench/teleop_bench.py --render bench/results/teleop_bench-X.json  # no run
 
 For each robot the IK node runs as a subprocess (its defaults, config/<robot>.yaml) in a DDS
 domain of its own. This process runs the mock controller (ros2_residual_ik.ros.mock_controller,
@@ -45,8 +44,9 @@ Per run:
 Then the service round trip (SolveIK with a trajectory) beside the transport baseline (the
 node's get_parameters), interleaved call by call, median and p99 (--calls, 0 to skip).
 
-With --baseline (an earlier run's JSON, "today's"), the targets that are relative to today
-(RMS jerk and sign changes at most a third) are checked against its matching rows.
+The targets relative to today (RMS jerk and sign changes at most a third) are checked
+against the matching rows of --baseline, by default bench/baselines/teleop_today.json: the
+node before the delay issue (59e4d24), 8 s circles, docs/benchmarks.md.
 
 Results: bench/results/teleop_bench-<time>.json, .md and .png (gitignored).
 """
@@ -63,9 +63,9 @@ if __package__ in (None, ""):          # run as a script: the repository root fi
 
 import numpy as np  # noqa: E402
 
-from bench.common import (RADIUS, RESULTS, TURN_HZ, circle, circle_points,  # noqa: E402
-                          home, joint_range, load_average, local_dds, percentiles,
-                          report_header, write_report)
+from bench.common import (RADIUS, RESULTS, ROOT, TURN_HZ, circle,  # noqa: E402
+                          circle_points, home, joint_range, load_average, local_dds,
+                          percentiles, report_header, write_report)
 from bench.common import progress as _progress  # noqa: E402
 from bench.harness import BenchClient, NodeProcess, pose_stamped  # noqa: E402
 from ros2_residual_ik import load_robot  # noqa: E402
@@ -82,6 +82,8 @@ FAR_TOLERANCE = 1e-4           # far target reached: position [m] and orientatio
 LIMIT_SLACK = 5e-4             # a ratio that prints as 1.000 is within the limit
 SIGN_DEADBAND = 1e-6           # |a| / limit under this has no sign
 CIRCLE_SPEED = 2 * np.pi * RADIUS * TURN_HZ    # the target's speed on the circle [m/s]
+TODAY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "baselines",
+                     "teleop_today.json")      # the delay issue's "today's" node
 
 # The issue's targets, in the order of the summary table.
 TARGETS = [
@@ -497,6 +499,13 @@ def baseline_runs(path):
             for r in report["robots"] for run in r["runs"]}
 
 
+def shown(path):
+    if not path:
+        return "none: these figures are today's"
+    rel = os.path.relpath(os.path.abspath(path), ROOT)
+    return f"`{path if rel.startswith('..') else rel}`"
+
+
 def checks(robot, run, base):
     """{target key: True / False} for the targets that apply to this run."""
     out = {"limits": max(run["max_velocity_ratio"], run["max_acceleration_ratio"],
@@ -526,14 +535,14 @@ def mark(ok):
 
 
 def markdown(report):
-    base_runs = baseline_runs(report["settings"].get("baseline"))
+    base_path = report["settings"].get("baseline")
+    base_runs = baseline_runs(base_path)
     lines = [f"# Teleop benchmark ({report['date']})", "", f"Command: `{report['command']}`  ",
              f"Machine: {report['machine']}  ",
              f"Load average at start / end: {report['load_start']} / {report['load_end']}"
              + (f" (plus {report['settings']['load']} busy processes)"
                 if report["settings"]["load"] else "") + "  ",
-             f"Baseline (today's) for the relative targets: "
-             f"{report['settings'].get('baseline') or 'none: these figures are today’s'}",
+             f"Baseline (today's) for the relative targets: {shown(base_path)}",
              "", "Delay: each message handed to the controller after a uniform draw in "
              f"[0, delay] ms from its {report['settings'].get('delay_from', 'receipt')}, "
              "order kept (the transport's own delay is in the stamp→controller column "
@@ -719,8 +728,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true",
                     help="6 s circles, no service calls (32 runs, about 7 minutes)")
     ap.add_argument("--calls", type=int, default=300, help="service calls (0: none)")
-    ap.add_argument("--baseline", default=None, metavar="JSON",
-                    help="an earlier run's report: today's figures for the relative targets")
+    ap.add_argument("--baseline", default=TODAY, metavar="JSON",
+                    help="an earlier run's report: today's figures for the relative targets "
+                         "(default: bench/baselines/teleop_today.json; '' for none)")
     ap.add_argument("--render", default=None, metavar="JSON",
                     help="no run: print the tables of an earlier run's report (with "
                          "--baseline, against that one)")
@@ -730,6 +740,7 @@ def main(argv=None):
                     help="a node parameter to override, e.g. trajectory.replan_lead:=0.03")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
+    args.baseline = args.baseline or None
     if args.render:
         with open(args.render) as f:
             report = json.load(f)
