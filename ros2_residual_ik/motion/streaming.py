@@ -19,7 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .trajectory import MotionLimits, MotionState, Trajectory, joint_motion, motion_to_state
+from .trajectory import (
+    MotionLimits,
+    MotionState,
+    Trajectory,
+    joint_motion,
+    motion_to_state,
+    quintic,
+)
 
 # Samples per segment when a tracking quintic is checked against the limits.
 CHECK_SAMPLES = 64
@@ -120,6 +127,10 @@ class LatencyAllowance:
                 "lead range [ms]": f"{self.minimum * 1e3:g} to {self.maximum * 1e3:g}"}
 
 
+# Messages a late-delivery finding looks back over (at 100 Hz targets, 80 ms).
+RECENT = 8
+
+
 class LateDelivery:
     """Finds messages the controller got after their takeover instant, from the states
     it reports: a state at time t that lies on the previous message's motion, where that
@@ -140,8 +151,9 @@ class LateDelivery:
         ``q`` lies on, and every newer one past its takeover whose motion ``q`` is not on
         had not arrived. None when none was late or this state cannot tell."""
         sent = [m for m in self._sent if m[0] <= t]
-        if len(sent) < 2:
-            return None
+        if len(sent) < 2 or sent[-1][1] >= t:
+            return None      # the newest message has not reached its takeover yet
+        sent = sent[-RECENT:]
         q = np.asarray(q, dtype=float)
         at = [traj.at((t - stamp) * 1e-9).position for stamp, _, traj in sent]
         off = [float(np.max(np.abs(q - p))) for p in at]
@@ -161,11 +173,11 @@ class LateDelivery:
 def quintic_within(traj: Trajectory, limits: MotionLimits, share: float = LIMIT_SHARE) -> bool:
     """Whether every joint of the one-segment ``traj`` keeps ``share`` of its velocity,
     acceleration and jerk limits throughout (sampled densely)."""
-    t = np.linspace(0.0, traj.duration, CHECK_SAMPLES + 1)
-    states = [traj.at(float(x)) for x in t]
-    v = np.array([s.velocity for s in states])
-    a = np.array([s.acceleration for s in states])
-    jerk = np.diff(a, axis=0) / (t[1] - t[0])
+    t = np.linspace(0.0, traj.duration, CHECK_SAMPLES + 1)[:, None]
+    _, v, a = quintic(traj.duration, traj.positions[0], traj.velocities[0],
+                      traj.accelerations[0], traj.positions[1], traj.velocities[1],
+                      traj.accelerations[1], t)
+    jerk = np.diff(a, axis=0) / (t[1, 0] - t[0, 0])
     return bool(np.all(np.abs(v) <= share * limits.velocity)
                 and np.all(np.abs(a) <= share * limits.acceleration)
                 and np.all(np.abs(jerk) <= share * limits.jerk))
