@@ -310,3 +310,40 @@ def test_a_delay_from_the_stamp_counts_the_transport_in(context):
         assert handed == [20 * MS, 0, 50 * MS]
     finally:
         ctl.destroy_node()
+
+
+def test_joint_states_cross_the_same_slow_link(context):
+    """delay_joint_states, 50 ms: each joint_states message is stamped with the time of the
+    state it carries and published 50 ms later, in order."""
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    ctl = controller(context, delivery_delay=0.05, delay_joint_states=True)
+    listener = __import__("rclpy").create_node("state_listener", context=context,
+                                               namespace=ctl.get_namespace())
+    got = []
+    listener.create_subscription(JointState, "joint_states", got.append, 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener)
+
+    def receive(n):
+        end = time.monotonic() + 5.0
+        while len(got) < n and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+        return [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec - t0 for m in got]
+    try:
+        t0 = 1000 * 10**9
+        ctl._update(t0)
+        ctl._publish_state(t0)
+        ctl._publish_state(t0 + 10 * MS)
+        ctl._update(t0 + 48 * MS)
+        assert len(ctl._states_waiting) == 2          # neither is due yet
+        ctl._update(t0 + 50 * MS)
+        assert len(ctl._states_waiting) == 1 and receive(1) == [0]
+        ctl._update(t0 + 60 * MS)
+        assert receive(2) == [0, 10 * MS]
+        np.testing.assert_allclose(got[-1].position, ctl.robot.mid)
+    finally:
+        executor.shutdown()
+        listener.destroy_node()
+        ctl.destroy_node()
