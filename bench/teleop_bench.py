@@ -455,11 +455,16 @@ def run_robot(name, args, domain):
         for rate in args.rates:
             for bridge in args.bridges:
                 for delay in args.delays:
+                    if not node.alive():
+                        raise RuntimeError(f"the node for {name} died; see {node.log_path}")
                     seed = args.seed + len(out["runs"])
                     progress(f"{robot.name}: {rate:g} Hz, bridge from the {bridge} state, "
                              f"delay 0-{delay:g} ms, {args.seconds:g} s circle")
                     run = run_case(bench, robot, config, rate, bridge == "desired", delay,
                                    args, seed, keep_series=not out["runs"])
+                    if not node.alive():     # the figures are of a dead node's stream
+                        raise RuntimeError(f"the node for {name} died during the run; see "
+                                           f"{node.log_path}")
                     out["runs"].append(run)
                     progress("  " + run_summary(run))
         if args.calls:
