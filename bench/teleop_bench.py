@@ -12,8 +12,7 @@ For each robot the IK node runs as a subprocess (its defaults, config/<robot>.ya
 domain of its own. This process runs the mock controller (ros2_residual_ik.ros.mock_controller,
 joint_states at 100 Hz from its command) with a delivery delay drawn uniformly in
 [0, --delays] ms per message, order kept, counted from the controller's receipt (on top of
-the transport) or, with --delay-from stamp, from the node's stamp; with --symmetric
-joint_states cross the same slow link. One run per (robot,
+the transport) or, with --delay-from stamp, from the node's stamp. One run per (robot,
 target rate, bridge mode, delay), each from home on a fresh controller, in phases:
 
 1. circle: target_pose along a 5 cm circle at 0.25 Hz (7.9 cm/s at the tip) for --seconds;
@@ -148,7 +147,7 @@ class Controller:
     """A mock controller of this process, spinning on its own thread."""
 
     def __init__(self, bench, robot_file, q0, from_desired, delay_ms, seed, seconds,
-                 delay_from="receipt", symmetric=False):
+                 delay_from="receipt"):
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
         from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
@@ -160,8 +159,7 @@ class Controller:
             Parameter("delivery_delay", value=0.0),
             Parameter("delivery_delay_max", value=float(delay_ms) * 1e-3),
             Parameter("delivery_seed", value=int(seed)),
-            Parameter("delivery_delay_from", value=delay_from),
-            Parameter("delay_joint_states", value=bool(symmetric))])
+            Parameter("delivery_delay_from", value=delay_from)])
         self.executor = SingleThreadedExecutor(context=bench.ctx)
         self.executor.add_node(self.node)
         threading.Thread(target=self.executor.spin, daemon=True).start()
@@ -252,7 +250,7 @@ def phase_far(bench, robot, config, from_desired, delay_ms, seed, args):
     """The paper's target, published once on target_pose from theta(0) on a fresh
     controller there."""
     ctl = Controller(bench, config, paper.THETA_0, from_desired, delay_ms, seed, 20.0,
-                     args.delay_from, args.symmetric)
+                     args.delay_from)
     try:
         time.sleep(1.0)               # joint_states at theta(0) reach the node
         T = robot.fk(paper.THETA_1)
@@ -368,8 +366,7 @@ def run_case(bench, robot, config, rate, from_desired, delay_ms, args, seed, kee
     q0 = home(robot)
     T0 = robot.fk(q0)
     total = args.seconds + args.held + args.stop + 10
-    ctl = Controller(bench, config, q0, from_desired, delay_ms, seed, total, args.delay_from,
-                     args.symmetric)
+    ctl = Controller(bench, config, q0, from_desired, delay_ms, seed, total, args.delay_from)
     try:
         time.sleep(1.0)   # joint_states reach the node; its last motion has ended
         circle_sent = phase_circle(bench, T0, rate, args.seconds)
@@ -554,9 +551,7 @@ def markdown(report):
              "", "Delay: each message handed to the controller after a uniform draw in "
              f"[0, delay] ms from its {report['settings'].get('delay_from', 'receipt')}, "
              "order kept (the transport's own delay is in the stamp→controller column "
-             "below)" + ("; joint_states delayed alike (a symmetric link)"
-                         if report["settings"].get("symmetric") else "")
-             + ". ✗: the issue's target (second row) is missed.", ""]
+             "below). ✗: the issue's target (second row) is missed.", ""]
     head = ["robot", "rate", "bridge", "delay ms", "max v / a / jerk × limit", "rejected",
             "stop-and-go ticks", "tracking median / max mm", "lag ms",
             "a sign changes /joint/s", "RMS jerk × limit", "peak |a| circle × limit (worst "
@@ -730,8 +725,6 @@ def main(argv=None):
     ap.add_argument("--delay-from", choices=("receipt", "stamp"), default="receipt",
                     help="the delay counts from the controller's receipt (added to the "
                          "transport) or from the node's stamp (the whole link's delay)")
-    ap.add_argument("--symmetric", action="store_true",
-                    help="joint_states cross the same slow link (delay_joint_states)")
     ap.add_argument("--seconds", type=float, default=12.0, help="circle length [s]")
     ap.add_argument("--held", type=float, default=2.0, help="held phase, once reached [s]")
     ap.add_argument("--stop", type=float, default=1.5,

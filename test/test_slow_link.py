@@ -2,11 +2,8 @@
 any delivery delay up to 100 ms): the node and the mock controller on one graph over DDS
 on loopback, every JointTrajectory reaching the controller 30-70 ms after it was sent
 (``delivery_delay``, order kept), a teleop stream executed under JTC's rules (jtc_model,
-500 Hz). Two links: one-way (joint_states on time, so the node cannot see the delay
-before its messages land late) and symmetric (joint_states as late,
-``delay_joint_states``). Its checks are behaviour, not speed: every commanded tick within
-the velocity, acceleration and jerk limits, no message rejected, the arm on the last
-target.
+500 Hz). Its checks are behaviour, not speed: every commanded tick within the velocity,
+acceleration and jerk limits, no message rejected, the arm on the last target.
 
 Expected to fail against the node that plans from a 20 ms lead (the message is spliced
 mid-motion, or ends in the past); remove the xfail once the node side lands."""
@@ -26,7 +23,7 @@ DELAY = (0.03, 0.07)       # [s] uniform, on top of the in-process transport
 RATE, SECONDS = 50.0, 2.0  # teleop targets per second, stream length
 
 
-def start(context, symmetric):
+def start(context):
     """The node (its defaults) and the mock controller with the delay, in /slow_link."""
     from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
     params = read_parameter_file(CONFIG)
@@ -39,8 +36,7 @@ def start(context, symmetric):
                              Parameter("history_length", value=20000),
                              Parameter("delivery_delay", value=DELAY[0]),
                              Parameter("delivery_delay_max", value=DELAY[1]),
-                             Parameter("delivery_seed", value=1),
-                             Parameter("delay_joint_states", value=symmetric)])
+                             Parameter("delivery_seed", value=1)])
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(ctl)
     spinner = threading.Thread(target=executor.spin, daemon=True)
@@ -89,11 +85,9 @@ def problems(robot, history, rejected):
                           "lead, so a message delivered 30-70 ms late is spliced mid-motion "
                           "(jerk spikes) or ends in the past (rejected); remove this xfail "
                           "when the node side lands")
-@pytest.mark.parametrize("symmetric", [False, True], ids=["one_way", "symmetric"])
-def test_acceptance_delay_rule_a_teleop_stream_through_a_slow_link_keeps_the_limits(
-        context, symmetric):
+def test_acceptance_delay_rule_a_teleop_stream_through_a_slow_link_keeps_the_limits(context):
     try:
-        h, ctl, executor = start(context, symmetric)
+        h, ctl, executor = start(context)
     except AssertionError as exc:        # a harness failure is not the expected failure
         raise RuntimeError(f"the node did not come up: {exc}") from exc
     try:

@@ -20,9 +20,7 @@ over at max(the previous hand-over, receipt + delay). With ``delivery_delay_from
 the delay counts from the header stamp instead (stamp 0: from receipt), never before
 receipt: the link's whole delay is then the draw, or the transport where that is longer.
 The controller's checks (a stamped trajectory that ends in the past is rejected) see the
-hand-over time, as JTC sees its callback's. With ``delay_joint_states`` the link is
-symmetric: each joint_states message, stamped with the time of the state it carries, is
-published a draw of the same delay later (order kept).
+hand-over time, as JTC sees its callback's.
 
 With ``report_period`` > 0 it logs its report (``Report``) when the report changes: at once
 when the arm starts or comes to rest, at most once per ``report_period`` while trajectories
@@ -130,8 +128,6 @@ class MockJointTrajectoryController(Node):
                "delivery_seed": (0, "seed of the uniform delays"),
                "delivery_delay_from": ("receipt", "the delay counts from the message's "
                                                   "receipt or its header stamp (stamp)"),
-               "delay_joint_states": (False, "joint_states cross the same slow link: "
-                                             "published a draw after their stamp"),
                "report_period": (0.0, "log the report (trajectories, motion, largest "
                                       "commanded |v|, |a|, |jerk| against the limits) when "
                                       "it changes, at most this often while it keeps "
@@ -147,8 +143,7 @@ class MockJointTrajectoryController(Node):
                             ("delivery_delay", parameters.non_negative),
                             ("delivery_delay_max", parameters.non_negative),
                             ("delivery_seed", _seed),
-                            ("delivery_delay_from", parameters.one_of("receipt", "stamp")),
-                            ("delay_joint_states", parameters.boolean)):
+                            ("delivery_delay_from", parameters.one_of("receipt", "stamp"))):
             error = check(values[name])
             if error:
                 raise ConfigError(error, name)
@@ -172,16 +167,12 @@ class MockJointTrajectoryController(Node):
         self._waiting: deque = deque()    # (hand-over, receipt, Message), in order
         self._last_delivery = 0
         self._from_stamp = values["delivery_delay_from"] == "stamp"
-        self._delay_states = bool(values["delay_joint_states"]) and hi > 0
-        self._states_waiting: deque = deque()   # (publish at, JointState), in order
-        self._last_state_at = 0
         if hi > 0:
             self.get_logger().info(
                 "each trajectory reaches the controller "
                 + (f"{lo:g} s" if hi == lo else f"uniform {lo:g}-{hi:g} s")
                 + (" after its stamp" if self._from_stamp else " after receipt")
-                + " (order kept)"
-                + ("; joint_states as late" if self._delay_states else ""))
+                + " (order kept)")
         self.create_subscription(JointTrajectory, "joint_trajectory", self._on_trajectory, 10)
         self._state_pub = self.create_publisher(JointState, "joint_states", 10)
         self._report_pub = self.create_publisher(String, "~/report", QoSProfile(
@@ -206,17 +197,14 @@ class MockJointTrajectoryController(Node):
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _draw(self) -> int:
-        lo, hi = self.delivery_delay
-        return lo if hi == lo else int(self._rng.integers(lo, hi + 1))
-
     def _on_trajectory(self, msg: JointTrajectory, now: Optional[int] = None) -> None:
         """A message received at ``now`` [ns]: handed to the model at once, or queued
         until its delay has passed (``_update`` hands it over)."""
         message = message_from_joint_trajectory(msg)
         now = self._now() if now is None else now
+        lo, hi = self.delivery_delay
+        delay = lo if hi == lo else int(self._rng.integers(lo, hi + 1))
         with self._lock:
-            delay = self._draw()
             self.received += 1
             start = message.stamp if self._from_stamp and message.stamp else now
             at = max(self._last_delivery, now, start + delay)
@@ -259,7 +247,6 @@ class MockJointTrajectoryController(Node):
         for t in ticks:
             self._cycle(t)
             self._tick = t
-        self._send_states(now)
 
     def _cycle(self, now: int) -> None:
         while True:
@@ -316,35 +303,15 @@ class MockJointTrajectoryController(Node):
         self.get_logger().info(line)
         return line
 
-    def _publish_state(self, now: Optional[int] = None) -> None:
-        """joint_states of the command at ``now`` [ns], stamped ``now``: published at once,
-        or with ``delay_joint_states`` queued for a draw of the delay (``_update`` sends
-        it)."""
-        now = self._now() if now is None else now
+    def _publish_state(self) -> None:
         with self._lock:
             c = self.model.command
         msg = JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 10**9)
+        msg.header.stamp = self.get_clock().now().to_msg()
         msg.name = self.robot.joint_names
         msg.position = c.position.tolist()
         msg.velocity = c.velocity.tolist()
-        if not self._delay_states:
-            self._state_pub.publish(msg)
-            return
-        with self._lock:
-            at = max(self._last_state_at, now + self._draw())
-            self._last_state_at = at
-            self._states_waiting.append((at, msg))
-        self._send_states(now)
-
-    def _send_states(self, now: int) -> None:
-        """Publish the delayed joint_states due by ``now``, in order."""
-        while True:
-            with self._lock:
-                if not self._states_waiting or self._states_waiting[0][0] > now:
-                    return
-                _, msg = self._states_waiting.popleft()
-            self._state_pub.publish(msg)
+        self._state_pub.publish(msg)
 
 
 def main(args=None) -> int:
