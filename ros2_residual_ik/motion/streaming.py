@@ -14,6 +14,7 @@ stream that stops leaves the arm.
 """
 from __future__ import annotations
 
+import threading
 from collections import deque
 from dataclasses import dataclass
 
@@ -86,17 +87,22 @@ class DelayWindow:
 
     def __post_init__(self):
         self._delays: deque = deque()
+        self._lock = threading.Lock()      # joint_states, teleop and service threads
 
     def add(self, now: float, delay: float) -> None:
-        if np.isfinite(delay) and delay >= 0.0:
-            self._delays.append((now, float(delay)))
-        while self._delays and now - self._delays[0][0] > self.span:
-            self._delays.popleft()
+        with self._lock:
+            if np.isfinite(delay) and delay >= 0.0:
+                self._delays.append((now, float(delay)))
+            self._forget(now)
 
     def largest(self, now: float) -> float:
+        with self._lock:
+            self._forget(now)
+            return max((d for _, d in self._delays), default=0.0)
+
+    def _forget(self, now: float) -> None:
         while self._delays and now - self._delays[0][0] > self.span:
             self._delays.popleft()
-        return max((d for _, d in self._delays), default=0.0)
 
 
 class LatencyAllowance:
@@ -138,19 +144,23 @@ class LateDelivery:
 
     def __init__(self, keep: int = 32):
         self._sent: deque = deque(maxlen=keep)   # (stamp [ns], takeover [ns], trajectory)
+        self._lock = threading.Lock()      # sent on the solve threads, read on joint_states'
 
     def clear(self) -> None:
-        self._sent.clear()
+        with self._lock:
+            self._sent.clear()
 
     def sent(self, stamp: int, takeover: int, trajectory: Trajectory) -> None:
-        self._sent.append((int(stamp), int(takeover), trajectory))
+        with self._lock:
+            self._sent.append((int(stamp), int(takeover), trajectory))
 
     def lateness(self, t: int, q: np.ndarray) -> float | None:
         """How late [s] a message was at least, judged by the commanded position ``q``
         at ``t`` [ns]: messages arrive in order, so the controller runs the newest one
         ``q`` lies on, and every newer one past its takeover whose motion ``q`` is not on
         had not arrived. None when none was late or this state cannot tell."""
-        sent = [m for m in self._sent if m[0] <= t]
+        with self._lock:
+            sent = [m for m in self._sent if m[0] <= t]
         if len(sent) < 2 or sent[-1][1] >= t:
             return None      # the newest message has not reached its takeover yet
         sent = sent[-RECENT:]
@@ -184,11 +194,29 @@ def quintic_within(traj: Trajectory, limits: MotionLimits, share: float = LIMIT_
 
 
 def tracking_motion(start: MotionState, aim: np.ndarray, velocity: np.ndarray,
-                    rest: np.ndarray, duration: float, limits: MotionLimits) -> Trajectory:
+                    rest: np.ndarray, duration: float, limits: MotionLimits,
+                    lower: np.ndarray | None = None,
+                    upper: np.ndarray | None = None) -> Trajectory:
     """From ``start`` to ``aim`` moving at ``velocity`` in ``duration`` seconds, then to
     rest on ``rest``. The first part is the minimum-jerk quintic between the two states
     when it keeps the limits, else Ruckig's time-optimal motion to that state; the stop
-    is Ruckig's. A ``velocity`` of zero is the plain motion to rest on ``rest``."""
+    is Ruckig's. A ``velocity`` of zero, or a motion that would leave the position
+    limits [``lower``, ``upper``] (a stream heading into a joint limit), is the plain
+    motion to rest on ``rest``."""
+    motion = _tracking(start, aim, velocity, rest, duration, limits)
+    if lower is not None and not _within(motion, lower, upper):
+        return joint_motion(start, rest, limits)
+    return motion
+
+
+def _within(traj: Trajectory, lower: np.ndarray, upper: np.ndarray) -> bool:
+    t = np.linspace(0.0, traj.duration, 4 * len(traj.times) + 1)
+    p = np.array([traj.at(float(x)).position for x in t])
+    return bool(np.all(p >= lower - 1e-12) and np.all(p <= upper + 1e-12))
+
+
+def _tracking(start: MotionState, aim: np.ndarray, velocity: np.ndarray,
+              rest: np.ndarray, duration: float, limits: MotionLimits) -> Trajectory:
     aim = np.asarray(aim, dtype=float)
     velocity = np.clip(np.asarray(velocity, dtype=float), -0.9 * limits.velocity,
                        0.9 * limits.velocity)

@@ -14,11 +14,12 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from ..errors import IKError
-from ..motion.planning import motion_limits, plan_motion
+from ..motion.planning import PlanningError, motion_limits, plan_motion
 from ..motion.streaming import TargetStream, tracking_motion
 from .codes import FAILURE, NO_IK_SOLUTION, PLANNING_FAILED, SUCCESS, RequestError, request_error
 from .component import Component
 from .conversions import stamp_seconds
+from .guard import LIMIT_SLACK
 
 
 class TeleopFollower(Component):
@@ -189,18 +190,40 @@ class TeleopFollower(Component):
             return None
         # prediction covers the lead beyond the least one, so a larger lead adds no lag
         aim = q_fit + velocity * (lead - planning.replan_lead)
-        aim = np.where(robot.limited, np.clip(aim, robot.lower, robot.upper), aim)
+        limits = motion_limits(robot, planning)
+        lower = np.where(robot.limited, robot.lower, -np.inf)
+        upper = np.where(robot.limited, robot.upper, np.inf)
+        # a joint whose stop from the aim would cross a limit is brought to rest on q
+        stop = aim + velocity * (np.abs(velocity) / limits.acceleration
+                                 + limits.acceleration / limits.jerk)
+        near = (stop > upper) | (stop < lower) | (aim > upper) | (aim < lower)
+        velocity = np.where(near, 0.0, velocity)
+        aim = np.where(near, q, aim)
         motion = tracking_motion(reference, aim, velocity, q, planning.tracking_time,
-                                 motion_limits(robot, planning))
+                                 limits, lower, upper)
+        self._within_limits(robot, motion, "the motion toward it")
         self._commander.send(solver, motion, robot.wrap(q), now, takeover, reference, msg,
                              frame_pose, bound)
         return q
+
+    @staticmethod
+    def _within_limits(robot, motion, what: str) -> None:
+        """PlanningError naming the joint and the time where ``motion`` passes a position
+        limit (a stream or a line heading into one faster than the arm can stop)."""
+        p = motion.positions[:, robot.limited]
+        over = np.maximum(p - robot.upper[robot.limited], robot.lower[robot.limited] - p)
+        k, j = np.unravel_index(int(np.argmax(over)), over.shape)
+        if over[k, j] > LIMIT_SLACK:
+            name = np.array(robot.joint_names)[robot.limited][j]
+            raise PlanningError(f"{what} would pass {name}'s limit by {over[k, j]:.3g} at "
+                                f"{motion.times[k]:.3f} s; nothing published")
 
     def _reach_far(self, solver, T, t, now, takeover, reference, msg, frame_pose):
         """A far target: along the straight tip line (warm-started waypoint to waypoint,
         at the teleop limits). PlanningError says where the line fails and why."""
         planning = replace(self._settings().trajectory, cartesian=True)
         plan = plan_motion(solver, reference, T, planning)
+        self._within_limits(solver.robot, plan.trajectory, "the straight tip line")
         self._commander.send(solver, plan.trajectory, plan.goal, now, takeover, reference,
                              msg, frame_pose)
         self._counters.count("targets_far")
