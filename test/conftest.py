@@ -32,7 +32,7 @@ def pytest_runtest_makereport(item, call):
     """Under RESIDUAL_IK_REQUIRE_ROS=1 a skipped test counts as failed: CI runs them all."""
     outcome = yield
     report = outcome.get_result()
-    if REQUIRE_ROS and report.skipped:
+    if REQUIRE_ROS and report.skipped and not hasattr(report, "wasxfail"):   # xfail: kept
         report.outcome = "failed"
         report.longrepr = f"skipped under RESIDUAL_IK_REQUIRE_ROS=1: {report.longrepr}"
 

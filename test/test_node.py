@@ -407,66 +407,15 @@ def test_a_new_target_mid_motion_blends_without_a_jump(ik):
         assert dp < 1e-4 and dr < 1e-4
 
 
-def test_a_far_target_is_reached_along_a_straight_tip_line(ik):
-    """One far goal on target_pose (every solution moves a joint more than
-    max_joint_jump): the arm goes there along the straight tip line, within the limits
-    under the controller's rules, and ends on the target."""
+def test_a_target_on_another_branch_is_refused_and_counted(ik):
     robot = ik.robot
     ik.wait_idle()
     stats, before = ik.stats(), ik.traj_count()
-    T = robot.fk(Q_HOME + np.array([0.9, 0, 0, 0, 0, 0, 0]))
-    send_target(ik, T)
-    assert wait_for(lambda: ik.stats()["targets_far"] == stats["targets_far"] + 1, 10.0), \
-        ik.stats()
-    assert wait_for(lambda: ik.traj_count() > before, 5.0)
-    msg = ik.trajectories[-1][1]
-    check_controller_rules(robot, msg, T, start=Q_HOME)
-    start, end = robot.fk(Q_HOME)[:3, 3], T[:3, 3]
-    line = (end - start) / np.linalg.norm(end - start)
-    for p in msg.points:                       # every knot on the line (within 2 mm)
-        x = robot.fk(np.array(p.positions))[:3, 3] - start
-        assert np.linalg.norm(x - np.dot(x, line) * line) < 2e-3
-    assert ik.stats()["targets_branch_jump"] == stats["targets_branch_jump"]
-
-
-def test_a_held_target_the_arm_rests_on_publishes_nothing(ik):
-    """A device republishing a reached pose at 30 Hz: no message for the controller
-    (each would be an activation), every repeat counted as held."""
-    robot = ik.robot
-    ik.wait_idle()
-    T = near_home(robot, 0.04)
-    before = ik.traj_count()
-    send_target(ik, T)
-    assert wait_for(lambda: ik.traj_count() > before, 5.0)
-    end = np.array(ik.trajectories[-1][1].points[-1].positions)
-    ik.wait_idle(end)                       # reached: joint_states agree with the end
-    stats, before = ik.stats(), ik.traj_count()
-    for _ in range(15):
-        send_target(ik, T)
-        time.sleep(1 / 30)
-    assert wait_for(lambda: ik.stats()["targets_held"] - stats["targets_held"]
-                    + ik.stats()["targets_superseded"] - stats["targets_superseded"]
-                    >= 15, 10.0), ik.stats()
-    assert ik.stats()["targets_held"] > stats["targets_held"]
+    # the arm turned 1.5 rad about its base: every solution moves some joint > 0.5 rad
+    send_target(ik, robot.fk(Q_HOME + np.array([1.5, 0, 0, 0, 0, 0, 0])))
+    assert wait_for(lambda: ik.stats()["targets_branch_jump"]
+                    == stats["targets_branch_jump"] + 1)
     assert ik.traj_count() == before
-
-
-def test_a_nearby_target_on_another_branch_is_refused_and_counted(ik):
-    """A target a few mm away whose solution jumps more than max_joint_jump is another
-    branch: refused, counted, nothing published."""
-    robot = ik.robot
-    ik.wait_idle()
-    assert all(r.successful for r in ik.set_params(trajectory__max_joint_jump=0.002))
-    try:
-        stats, before = ik.stats(), ik.traj_count()
-        T = robot.fk(Q_HOME + np.array([0.005, 0, 0, 0, 0, 0, 0]))
-        assert np.linalg.norm(T[:3, 3] - robot.fk(Q_HOME)[:3, 3]) < 5e-3
-        send_target(ik, T)
-        assert wait_for(lambda: ik.stats()["targets_branch_jump"]
-                        == stats["targets_branch_jump"] + 1)
-        assert ik.traj_count() == before
-    finally:
-        assert all(r.successful for r in ik.set_params(trajectory__max_joint_jump=0.5))
 
 
 def test_an_unreachable_target_keeps_the_last_goal(ik):

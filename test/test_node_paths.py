@@ -135,17 +135,9 @@ def test_too_many_cartesian_waypoints_is_planning_failed(ik):
         ik.set_params(trajectory__cartesian=False, trajectory__cartesian_max_waypoints=1000)
 
 
-def replan_lead(ik, traj):
-    """[s] the motion of ``traj``, planned from rest, starts this long after its stamp (it
-    holds still till then): the lead in use, within trajectory.replan_lead (the least)
-    and trajectory.max_replan_lead."""
-    times = point_times(traj)
-    assert np.array_equal(traj.points[0].positions, traj.points[1].positions)
-    assert not np.any(traj.points[1].velocities)
-    low = ik.node.get_parameter("trajectory.replan_lead").value
-    high = ik.node.get_parameter("trajectory.max_replan_lead").value
-    assert low - 1e-9 <= times[1] <= high + 1e-9
-    return times[1]
+def replan_lead(ik):
+    """[s] a new motion starts this long after the message's stamp (held still till then)."""
+    return ik.node.get_parameter("trajectory.replan_lead").value
 
 
 def point_times(traj):
@@ -174,7 +166,7 @@ def test_velocity_and_acceleration_scaling_time_the_published_trajectory(
         q_goal = np.array(traj.points[-1].positions)
         v = robot.max_velocity * velocity_scaling
         a = robot.max_acceleration * acceleration_scaling
-        expected = replan_lead(ik, traj) + max(rest_to_rest_time(*x)
+        expected = replan_lead(ik) + max(rest_to_rest_time(*x)
                                          for x in zip(q_goal - Q_HOME, v, a, robot.max_jerk,
                                                       strict=False))
         assert point_times(traj)[-1] == pytest.approx(expected, abs=1e-6)
@@ -200,7 +192,7 @@ def test_scaling_out_of_range_is_refused_and_the_old_value_kept(ik):
     res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
     assert_good_solution(robot, res, T)
     q_goal = np.array(res.trajectory.points[-1].positions)
-    full = replan_lead(ik, res.trajectory) + max(rest_to_rest_time(*x) for x in zip(
+    full = replan_lead(ik) + max(rest_to_rest_time(*x) for x in zip(
         q_goal - Q_HOME, robot.max_velocity, robot.max_acceleration, robot.max_jerk, strict=False))
     assert point_times(res.trajectory)[-1] == pytest.approx(full, abs=1e-6)
 

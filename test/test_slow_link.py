@@ -6,10 +6,10 @@ under JTC's rules (jtc_model, 500 Hz). Its checks are behaviour, not speed: the 
 commanded velocity, acceleration and jerk within the limits, no message rejected, the arm
 on the last target.
 
-It failed against the node that planned from a fixed 20 ms lead and ended every message
-a lead after its stamp (jerk 15x the limit, 7 messages rejected). The link here delays
-the way in only (a loaded controller host), which joint_states do not show, with
-trajectory.replan_lead set to cover it, as docs/motion.md says."""
+The link delays both ways (joint_states come back through it too), and the node runs with
+its defaults. Expected to fail against today's node, which plans from a fixed 20 ms lead
+(jerk many times the limit, messages rejected); strict, so the day it passes the xfail
+must go."""
 import json
 import os
 import signal
@@ -133,11 +133,11 @@ def stream(client, T0):
     return T
 
 
-# The link that delays both ways with the node's defaults (the lead learnt from
-# joint_states) is not here: while the lead is still growing to the delay, the first
-# messages are spliced (1.9-3.8x the jerk limit in 2 of 3 runs); issue 17 stays open.
-@pytest.mark.parametrize("both_ways, node_parameters", [
-    (False, {"trajectory.replan_lead": 0.1})], ids=["way_in_only"])
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="acceptance test of the delay rule (issue 17, open): the node plans "
+                          "from a fixed 20 ms lead, so a message 30-70 ms late is spliced "
+                          "mid-motion (jerk spikes) or ends in the past (rejected)")
+@pytest.mark.parametrize("both_ways, node_parameters", [(True, {})], ids=["both_ways"])
 def test_acceptance_delay_rule_a_teleop_stream_through_a_slow_link_keeps_the_limits(
         context, both_ways, node_parameters):
     node, mock, client, executor = start(context, f"/slow_link_{int(both_ways)}",

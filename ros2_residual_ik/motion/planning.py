@@ -37,12 +37,7 @@ class PlanningSettings:
     acceleration_scaling: float = 1.0    # fraction of max_acceleration
     jerk_scaling: float = 1.0            # fraction of max_jerk
     points: str = "boundaries"           # joint motions: Ruckig's phase boundaries | sampled
-    replan_lead: float = 0.02            # [s] the least lead: a new motion takes over this
-                                         # long after "now"
-    max_replan_lead: float = 0.15        # [s] the most the lead grows to cover measured delays
-    tracking_time: float = 0.03          # [s] teleop: reach the stream's state this long
-                                         # after the takeover
-    prediction_window: int = 5           # teleop: targets in the stream's velocity fit
+    replan_lead: float = 0.02            # [s] a new motion takes over this long after "now"
     state_tolerance: float = 1e-3        # [rad or m] commanded vs measured to plan from the
                                          # commanded end of the last motion
     cartesian: bool = False              # straight tip line (position lerp, rotation slerp)
@@ -168,12 +163,6 @@ class CommandTimeline:
         if self.trajectory is None:
             return None
         return self.trajectory.at(self._offset(t))
-
-    def final_state(self) -> MotionState | None:
-        """Where the last trajectory sent ends; None before anything was sent."""
-        if self.trajectory is None:
-            return None
-        return self.trajectory.at(self.trajectory.duration)
 
     def prefix(self, now: int, takeover: int, fallback: MotionState) -> Trajectory:
         """The commanded motion from ``now`` to ``takeover`` [ns]: the running

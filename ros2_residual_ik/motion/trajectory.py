@@ -156,17 +156,6 @@ class Trajectory:
                           np.vstack([self.velocities, other.velocities[1:]]),
                           np.vstack([self.accelerations, other.accelerations[1:]]))
 
-    def lasting(self, duration: float) -> Trajectory:
-        """The same motion, holding its last state until ``duration`` if it ends sooner
-        (a message that must not end before it can arrive). The end is at rest."""
-        if self.duration >= duration - KNOT_MERGE:
-            return self
-        end = self.at(self.duration)
-        t = float(on_nanoseconds(duration))
-        return Trajectory(np.append(self.times, t), np.vstack([self.positions, end.position]),
-                          np.vstack([self.velocities, end.velocity]),
-                          np.vstack([self.accelerations, end.acceleration]))
-
     def sampled(self, period: float) -> Trajectory:
         """The same motion with knots every ``period`` (and at the end)."""
         t = sample_times(self.duration, period)
@@ -200,11 +189,9 @@ def sample_times(duration: float, sample_period: float) -> np.ndarray:
 
 
 def _ruckig(start: MotionState, limits: MotionLimits, goal=None,
-            minimum_duration: float | None = None,
-            goal_velocity=None) -> RuckigTrajectory:
+            minimum_duration: float | None = None) -> RuckigTrajectory:
     """Ruckig's time-optimal, jerk-limited, synchronised motion from ``start`` to ``goal``
-    at rest, or moving at ``goal_velocity`` (``goal`` None: to rest wherever the stop
-    ends, Ruckig's velocity interface)."""
+    at rest (``goal`` None: to rest wherever the stop ends, Ruckig's velocity interface)."""
     n = start.position.size
     inp = InputParameter(n)
     inp.current_position = start.position.tolist()
@@ -215,8 +202,7 @@ def _ruckig(start: MotionState, limits: MotionLimits, goal=None,
         inp.target_position = start.position.tolist()
     else:
         inp.target_position = np.asarray(goal, dtype=float).tolist()
-    inp.target_velocity = [0.0] * n if goal_velocity is None else \
-        np.asarray(goal_velocity, dtype=float).tolist()
+    inp.target_velocity = [0.0] * n
     inp.target_acceleration = [0.0] * n
     inp.max_velocity = limits.velocity.tolist()
     inp.max_acceleration = limits.acceleration.tolist()
@@ -285,15 +271,6 @@ def joint_motion(start: MotionState, goal, limits: MotionLimits,
     out.velocities[-1] = 0.0
     out.accelerations[-1] = 0.0
     return out
-
-
-def motion_to_state(start: MotionState, goal: MotionState, limits: MotionLimits,
-                    minimum_duration: float | None = None) -> Trajectory:
-    """Ruckig's time-optimal, jerk-limited motion from ``start`` to ``goal``'s position
-    and velocity (acceleration zero), taking at least ``minimum_duration``; knots at the
-    phase boundaries. It ends moving: a message needs a stop after it."""
-    traj = _ruckig(start, limits, goal.position, minimum_duration, goal.velocity)
-    return _knots(traj, _phase_boundaries(traj, start.position.size))
 
 
 def brake_motion(start: MotionState, limits: MotionLimits) -> Trajectory:

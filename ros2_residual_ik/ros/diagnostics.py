@@ -131,8 +131,8 @@ class Reporter:
     """Builds one DiagnosticArray per period from the node's counters; it remembers the
     previous counters to report what happened in the period."""
 
-    TELEOP_COUNTERS = ("targets_received", "targets_solved", "targets_superseded",
-                       "targets_stale", "targets_failed", "targets_held", "targets_far")
+    TELEOP_COUNTERS = ("targets_received", "targets_solved", "targets_superseded", "targets_stale",
+             "targets_failed")
 
     def __init__(self, node_name: str):
         self.prefix = node_name.lstrip("/")
@@ -140,7 +140,7 @@ class Reporter:
 
     def report(self, *, stamp, hardware_id: str, robot, window: Window, stats: dict,
                joint_state: tuple, lag: float | None, thresholds: Thresholds,
-               frames: dict, motion: dict | None = None) -> DiagnosticArray:
+               frames: dict) -> DiagnosticArray:
         delta = {k: stats.get(k, 0) - self._last_counts.get(k, 0) for k in self.TELEOP_COUNTERS}
         self._last_counts = {k: stats.get(k, 0) for k in self.TELEOP_COUNTERS}
         seconds = max(window.seconds, 1e-9)
@@ -171,11 +171,8 @@ class Reporter:
             "superseded in period": delta["targets_superseded"],
             "dropped stale in period": delta["targets_stale"],
             "not followed in period": delta["targets_failed"],
-            "held (nothing published) in period": delta["targets_held"],
-            "far (straight line) in period": delta["targets_far"],
             "last lag [ms]": lag * 1e3 if lag is not None else math.nan,
             **{f"{k} (total)": stats.get(k, 0) for k in self.TELEOP_COUNTERS},
-            **(motion or {}),
         }
         name = self.prefix
         statuses = [

@@ -23,9 +23,7 @@ COUNTERS = ("service_calls", "service_answered", "service_succeeded", "service_b
             "service_late", "service_in_node_max_ms", "guard_rejections",
             "targets_received", "targets_solved", "targets_superseded", "targets_stale",
             "targets_failed", "targets_unreachable", "targets_branch_jump",
-            "targets_approximate", "targets_held", "targets_far", "trajectories_published",
-            "late_deliveries",
-            "joint_states_refused")
+            "targets_approximate", "trajectories_published", "joint_states_refused")
 
 
 class Counters:
@@ -53,7 +51,7 @@ class Health(Component):
     from activate) from the counters and the other components' state."""
 
     def __init__(self, node, clock, settings, counters: Counters, slot, joint_states,
-                 frames, commander, callback_group=None):
+                 frames, callback_group=None):
         super().__init__(node)
         self._clock = clock
         self._settings = settings
@@ -61,7 +59,6 @@ class Health(Component):
         self._slot = slot
         self._joint_states = joint_states
         self._frames = frames
-        self._commander = commander
         self._group = callback_group
         self._answers = deque(maxlen=100_000)   # (error code, solve time) of a period
         self._answers_lock = threading.Lock()
@@ -129,8 +126,7 @@ class Health(Component):
             stamp=self._clock.stamp(),
             hardware_id=s.diagnostics.hardware_id or (robot.name if robot else ""),
             robot=robot, window=window, stats=self.stats(), joint_state=(age, missing),
-            lag=self.last_target_lag, thresholds=thresholds, frames=self._frames.describe(),
-            motion=self._commander.describe())
+            lag=self.last_target_lag, thresholds=thresholds, frames=self._frames.describe())
 
     def publish_diagnostics(self) -> None:
         self._diagnostics_pub.publish(self.diagnostics_message())

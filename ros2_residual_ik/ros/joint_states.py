@@ -15,7 +15,7 @@ from ..model.robot import Robot
 from ..motion.trajectory import MotionState
 from .codes import INVALID_ROBOT_STATE, RequestError
 from .component import Component
-from .conversions import joint_state_size_error, stamp_seconds
+from .conversions import joint_state_size_error
 
 
 def start_state(robot: Robot, q: np.ndarray, tolerance: float) -> np.ndarray:
@@ -90,8 +90,6 @@ class JointStateMonitor(Component):
         self.cache: JointStateCache | None = None
         self._last_message = None          # clock seconds of the last message
         self._stale = False
-        self.on_link_delay: list = []      # callbacks of the stamp-to-receipt delay [s]
-        self.on_state: list = []           # callbacks of (stamp [ns], q) of full messages
 
     def configure(self) -> None:
         self._keep(self._node.create_subscription(
@@ -132,36 +130,18 @@ class JointStateMonitor(Component):
                                 throttle_duration_sec=5.0)
             return
         now = self._clock.seconds()
-        hit = cache.update(msg.name, msg.position, now, msg.velocity)
-        if hit < 0:
+        if cache.update(msg.name, msg.position, now, msg.velocity) < 0:
             self._counters.count("joint_states_refused")
             self.logger.warning(
                 f"joint_states message with {len(msg.name)} names and {len(msg.position)} "
                 "positions ignored", throttle_duration_sec=5.0)
             return
-        stamp = stamp_seconds(msg.header.stamp)
-        if stamp is not None and self.on_state and set(cache.names) <= set(msg.name):
-            q = np.array([msg.position[k] for k in self._order(cache, msg.name)])
-            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            for callback in self.on_state:
-                callback(ns, q)
-        if stamp is not None and self.on_link_delay:
-            delay = self._clock.now_ns() * 1e-9 - stamp
-            if 0.0 <= delay < 1.0:       # else another clock: no delay to read
-                for callback in self.on_link_delay:
-                    callback(delay)
         if self._stale:
             self._stale = False
             gap = "" if self._last_message is None else \
                 f" after {now - self._last_message:.3f} s without"
             self.logger.info(f"joint_states are back{gap}; teleop resumes")
         self._last_message = now
-
-    @staticmethod
-    def _order(cache: JointStateCache, names) -> list:
-        """Indices into ``names`` of the robot's joints, in the robot's order."""
-        where = {name: k for k, name in enumerate(names)}
-        return [where[name] for name in cache.names]
 
     def watch(self) -> None:
         """Warn once when joint_states stop arriving for longer than joint_state_timeout

@@ -85,15 +85,13 @@ class ResidualIKNode(Node):
         self.commander = MotionCommander(self, self.clock, settings, self.slot,
                                          self.joint_states, self.guard, self.counters)
         self.health = Health(self, self.clock, settings, self.counters, self.slot,
-                             self.joint_states, self.frames, self.commander, state_group)
+                             self.joint_states, self.frames, state_group)
         # the service callback only files a request; the workers solve and answer it
         self.service = SolveService(self, self.clock, settings, self.slot, self.frames,
                                     self.commander, self.guard, self.health,
                                     MutuallyExclusiveCallbackGroup())
         self.teleop = TeleopFollower(self, self.clock, settings, self.slot, self.frames,
                                      self.commander, self.health)
-        self.joint_states.on_link_delay.append(self.commander.link_delay)
-        self.joint_states.on_state.append(self.commander.commanded)
         self.slot.on_install += [lambda solver: self.joint_states.set_joints(
             solver.robot.joint_names), self.commander.clear]
         # configured in this order, activated in it, and closed in the reverse
@@ -171,7 +169,6 @@ class ResidualIKNode(Node):
             values[p.name] = value
         settings = node_settings(values)
         self.service.update(settings)
-        self.commander.update(settings)
         if any(p.name == "use_sim_time" for p in changes):
             self.joint_states.clock_changed()
         if not self._configured:        # a managed node checks them when configured

@@ -171,13 +171,8 @@ _TRAJECTORY_TEXT = {
     "jerk_scaling": ("fraction of max_jerk to use", fraction),
     "points": ("joint motions as Ruckig's phase boundaries (exact, few points) or sampled "
                "every sample_period", points),
-    "replan_lead": ("the least lead [s]: a new motion takes over this long after it is "
-                    "planned; the lead grows with the delays measured", positive),
-    "max_replan_lead": ("the most the lead [s] grows to cover the delays measured (the "
-                        "node's stamp to publish, the link's on joint_states)", positive),
-    "tracking_time": ("teleop: a motion reaches the target stream's predicted state this "
-                      "long [s] after it takes over, moving with the stream", positive),
-    "prediction_window": ("teleop: targets in the stream's velocity fit", count_up_to(100)),
+    "replan_lead": ("a new motion takes over this long [s] after it is planned; cover the "
+                    "transport and one controller tick", positive),
     "state_tolerance": ("plan from the end of the last motion while joint_states are this "
                         "close to it [rad or m], else from joint_states", positive),
     "cartesian": ("true: move the tip along a straight line (lerp + slerp)", boolean),
