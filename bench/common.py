@@ -27,6 +27,17 @@ def local_dds(env=None, domain=None):
     return env
 
 
+def wait_for(predicate, timeout=10.0, period=0.01):
+    """Poll ``predicate`` every ``period`` seconds until it holds or ``timeout`` passes;
+    its last value."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(period)
+    return predicate()
+
+
 def percentiles(values, unit=""):
     """Count, median, p90, p99, max and mean of ``values``; with ``unit`` every key but n
     ends in it (``median_ms``). ``{"n": 0}`` for no values."""

@@ -76,6 +76,7 @@ from bench.common import (  # noqa: E402
     local_dds,
     percentiles,
     report_header,
+    wait_for,
     write_report,
 )
 from bench.common import progress as _progress  # noqa: E402
@@ -190,15 +191,6 @@ class Controller:
         self.node.destroy_node()
 
 
-def wait_until(predicate, timeout, period=0.02):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(period)
-    return predicate()
-
-
 def at_rest(ctl, since_s=0.3):
     """The command has not moved for ``since_s`` and nothing waits for delivery."""
     if ctl.node.report().waiting:
@@ -268,9 +260,10 @@ def phase_far(bench, robot, config, from_desired, delay_ms, seed, args):
         time.sleep(1.0)               # joint_states at theta(0) reach the node
         T = robot.fk(paper.THETA_1)
         t_sent, _ = bench.publish(T)
-        moved = wait_until(lambda: any(np.any(v) for _, _, v, _ in ctl.history()[-50:]), 2.0)
+        moved = wait_for(lambda: any(np.any(v) for _, _, v, _ in ctl.history()[-50:]), 2.0,
+                         0.02)
         if moved:
-            wait_until(lambda: at_rest(ctl, 0.5), 15.0, 0.1)
+            wait_for(lambda: at_rest(ctl, 0.5), 15.0, 0.1)
         history = [h for h in ctl.history() if h[0] >= t_sent]
         rejected = ctl.node.rejected
     finally:
@@ -388,7 +381,7 @@ def run_case(bench, robot, config, rate, from_desired, delay_ms, args, seed, kee
         k0 = len(circle_sent) - 1
         stop_sent = paced(rate, int(args.stop * rate),
                           lambda k: bench.publish(circle(T0, (k0 + k + 1) / rate)))
-        wait_until(lambda: at_rest(ctl), 5.0, 0.05)
+        wait_for(lambda: at_rest(ctl), 5.0, 0.05)
         time.sleep(0.2)
         history = ctl.history()
         node = ctl.node

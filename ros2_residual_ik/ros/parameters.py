@@ -268,11 +268,6 @@ def solver_options(values: dict) -> dict:
             if k.startswith("solver.") and k[len("solver."):] in SETTING_NAMES}
 
 
-def planning_settings(values: dict) -> PlanningSettings:
-    return PlanningSettings(**{f.name: values[f"trajectory.{f.name}"]
-                               for f in fields(PlanningSettings)})
-
-
 def _cell(value: Any) -> str:
     if isinstance(value, bool):
         return "`true`" if value else "`false`"

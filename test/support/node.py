@@ -23,6 +23,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
+from bench.common import wait_for  # noqa: E402,F401  (the tests take it from here)
 from ros2_residual_ik.motion.jtc_model import JointTrajectoryControllerModel, Message  # noqa: E402
 from ros2_residual_ik.oracle import pose_errors as oracle_pose_errors  # noqa: E402
 from ros2_residual_ik.ros import codes as C  # noqa: E402  (SolveIK's error codes)
@@ -33,15 +34,6 @@ SolveIK = srv.SolveIK
 CONFIG = os.path.join(ROOT, "config", "seed_7dof.yaml")
 Q_HOME = np.array([0.1, 0.3, -0.4, 0.5, 0.2, -0.3, 0.1])
 TABLE = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]       # fixed frame `table`: x y z qx qy qz qw
-
-
-def wait_for(predicate, timeout=10.0, period=0.01):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(period)
-    return predicate()
 
 
 class Harness:
