@@ -25,6 +25,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>shape_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>tf2_ros</exec_depend>
   <exec_depend>ros2_residual_ik_interfaces</exec_depend>
@@ -39,6 +41,7 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-llvmlite</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
   <!-- Ruckig's Python bindings come from PyPI (pip install ruckig) -->
   <exec_depend>python3-ruckig-pip</exec_depend>
 

@@ -16,6 +16,8 @@ ROS_RUNTIME=(
   ros-jazzy-diagnostic-msgs
   ros-jazzy-visualization-msgs
   ros-jazzy-lifecycle-msgs
+  ros-jazzy-shape-msgs
+  ros-jazzy-std-srvs
 )
 # The wheels leave out some dependency declarations, so the whole ament_cmake / rosidl
 # family is listed, not only rosidl-default-generators.
@@ -69,7 +71,9 @@ ROS_BUILD=(
   ros-jazzy-rosidl-typesupport-introspection-c
   ros-jazzy-rosidl-typesupport-introspection-cpp
 )
-# The solver core's dependencies (package.xml's python3-* keys).
-PY_RUNTIME=(numpy scipy pyyaml numba ruckig)
+# The solver core's dependencies (package.xml's python3-* keys; pin is pinocchio with coal,
+# the collision model: URDF and SRDF loading, package:// meshes, convex hulls, pair-filtered
+# collision checks).
+PY_RUNTIME=(numpy scipy pyyaml numba ruckig pin==4.1.0)
 # ... and the tests'.
 PY_DEPS=("${PY_RUNTIME[@]}" pytest hypothesis)
