@@ -199,3 +199,29 @@ def package_urdfs(package: str) -> list[str]:
         return []
     return sorted(str(dist.locate_file(f)) for f in (dist.files or [])
                   if str(f).endswith(".urdf"))
+
+
+#: The arms whose package ships an SRDF too (MoveIt's disabled collision pairs): the
+#: collision tests and bench/collision_bench.py load them with it.
+SRDFS = {"panda": "panda_description/srdf/panda.srdf",
+         "ur5": "ur_description/srdf/ur5.srdf",
+         "z1": "z1_description/srdf/z1.srdf"}
+
+
+def srdf_path(name: str) -> str:
+    """The installed SRDF of an arm of ``SRDFS``."""
+    arm = ARMS_BY_NAME[name]
+    path = urdf_path(arm)
+    root = path[:-len(arm.file)]
+    srdf = os.path.join(root, SRDFS[name])
+    if not os.path.isfile(srdf):
+        raise FileNotFoundError(srdf)
+    return srdf
+
+
+def load_with_srdf(name: str, **options):
+    """``load_robot`` of an arm of ``SRDFS`` with its SRDF."""
+    from ros2_residual_ik import load_robot
+    arm = ARMS_BY_NAME[name]
+    return load_robot(urdf_path(arm), arm.base_link, arm.tip_link, srdf=srdf_path(name),
+                      **options)

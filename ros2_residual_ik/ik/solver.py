@@ -26,6 +26,7 @@ class Status(str, enum.Enum):
     LOCAL_MINIMUM = "local_minimum"
     MAX_ITERATIONS = "max_iterations"
     TIMEOUT = "timeout"
+    IN_COLLISION = "in_collision"    # every solution found collides (IKResult.contact)
     INVALID_INPUT = "invalid_input"
 
 
@@ -49,6 +50,7 @@ class IKResult:
     objective: float | None = None
     message: str = ""
     history: list | None = None  # per iteration: (G, step type) of the returned attempt
+    contact: Any = None    # IN_COLLISION: the collision.Contact of the returned solution
 
 
 def make_settings(robot: Robot, overrides: dict) -> "Settings":
@@ -148,6 +150,13 @@ def validate(s, robot):
             "between atan2 branches and are singular at zero tilt, where Broyden's secant "
             "updates (eqs. 12-14) go wrong; use jacobian 'analytic' (mapped to eq. 5's "
             "angle rates) or 'numeric'")
+    if not isinstance(s.avoid_collisions, bool):
+        raise InvalidOptionError(f"avoid_collisions must be true or false, got "
+                                 f"{s.avoid_collisions!r}")
+    if s.avoid_collisions and robot.collision is None:
+        raise InvalidOptionError(
+            f"avoid_collisions: {robot.name} has no collision geometry (a URDF's "
+            "<collision> elements, or collision.capsules.<link> in a robot file)")
     if s.step_rule == "levenberg_marquardt" and use_partitioned(s, robot):
         raise InvalidOptionError("Levenberg-Marquardt is a least-squares step; the paper "
                                  "pairs Case 2 with the trust region or the line search")
@@ -378,6 +387,9 @@ class Solver:
         self._table = seed_table(robot) if self.settings.restart_seeds == "table" else None
         self._speed_args = self._speed_mode_arguments()
         self._derived: dict = {}   # per-call overrides -> Solver, bounded
+        # this Solver's own collision checker (not shared between threads)
+        self._checker = robot.collision.checker() if self.settings.avoid_collisions \
+            else None
 
     def with_options(self, **overrides: Any) -> "Solver":
         """A Solver with ``overrides`` applied to these options (validated, kept for reuse)."""
@@ -476,13 +488,67 @@ class Solver:
         t0 = time.perf_counter()
         if overrides:
             return self.with_options(**overrides)._solve(target, seed, t0)
-        if self._speed_args is not None:
+        if self._speed_args is not None and self._checker is None:
             return self._solve_speed_mode(target, seed, t0)
         return self._solve(target, seed, t0)
 
     def _solve(self, target, seed, t0):
-        if self._speed_args is not None:
-            return self._solve_speed_mode(target, seed, t0)
+        if self._speed_args is None:
+            return self._solve_loop(target, seed, t0)
+        result = self._solve_speed_mode(target, seed, t0)
+        if self._checker is None or not result.success:
+            return result
+        contact = self._checker.contact(result.q)
+        if contact is None:
+            return result
+        # a candidate in collision: the restarts go on in the Python loop, which checks
+        # every converged candidate (only this rare case pays for it)
+        s = self.settings
+        if not s.restarts or s.max_restarts == 0:
+            return self._in_collision(result, contact, t0)
+        return self._restart_after_collision(target, t0, result, contact)
+
+    def _restart_after_collision(self, T, t0, first, contact):
+        """Speed mode after its answer collided: single compiled attempts from starts
+        uniform within the limits (other branches, as TRAC-IK restarts from a random seed
+        when its solution callback rejects one), each converged one checked, until a
+        collision-free one or the deadline."""
+        robot, s = self.robot, self.settings
+        args = self._speed_args
+        fixed_i = args[1].copy()
+        fixed_i[6] = 0            # max_restarts: one attempt per call
+        fixed_i[7] = -1           # random_seed: the generator goes on as it is
+        single = (args[0], fixed_i) + args[2:]
+        T = np.ascontiguousarray(T, dtype=float)
+        deadline = t0 + s.timeout
+        iterations, restarts = first.iterations, first.restarts
+        while (s.max_restarts < 0 or restarts < s.max_restarts) \
+                and time.perf_counter() < deadline:
+            q0 = speed_mode.draw_uniform(robot._draw_low, robot._draw_span)
+            restarts += 1
+            _, _, q, outcome, it, _, G, angle, perr = speed_mode.solve(
+                T, q0, True, deadline, *single)
+            iterations += it
+            if outcome == steps.CONVERGED and self._checker.contact(q) is None:
+                return IKResult(q, True, Status.CONVERGED, iterations, restarts,
+                                float(perr), float(angle), time.perf_counter() - t0,
+                                self._problem.objective(q, q) if self._problem.objective
+                                is not None else None,
+                                f"converged in {iterations} iterations, {restarts} "
+                                "restarts (candidates in collision rejected)")
+        first.iterations, first.restarts = iterations, restarts
+        return self._in_collision(first, contact, t0)
+
+    def _in_collision(self, result, contact, t0):
+        result.success = False
+        result.status = Status.IN_COLLISION
+        result.contact = contact
+        result.message = (f"every solution found within the {self.settings.timeout * 1e3:g}"
+                          f" ms timeout collides ({result.restarts} restarts): {contact}")
+        result.elapsed = time.perf_counter() - t0
+        return result
+
+    def _solve_loop(self, target, seed, t0):
         robot, s, problem = self.robot, self.settings, self._problem
         T = check_target(target)
         q_seed = check_seed(robot, seed, s.seed_limit_tolerance)
@@ -499,6 +565,8 @@ class Solver:
         if seed is None and s.mode == "speed" and s.restarts and s.max_restarts != 0 \
                 and self._table is not None:
             q_start = self._table.start_without_seed(Rt, pt, starts)
+        checker = self._checker
+        collided = None     # (record, Contact) of the first converged candidate that collides
         last_outcome = None
         anytime = s.mode != "speed"
         polish = POLISH_ROUNDS if problem.partitioned else 0
@@ -540,7 +608,12 @@ class Solver:
                 outcome = steps.LOCAL_MINIMUM
             last_outcome = outcome
             record = (q, outcome, G, angle, perr, (hG, hS, it) if hist_n else None)
-            if outcome == steps.CONVERGED:
+            contact = None
+            if outcome == steps.CONVERGED and checker is not None:
+                contact = checker.contact(robot.wrap(q) if robot.has_continuous else q)
+                if contact is not None and collided is None:
+                    collided = ((robot.wrap(q),) + record[1:], contact)
+            if outcome == steps.CONVERGED and contact is None:
                 if robot.has_continuous:
                     q = robot.wrap(q)
                     record = (q,) + record[1:]
@@ -554,7 +627,7 @@ class Solver:
                     score = problem.objective(q, q_seed)
                 if best is None or score < best[0]:
                     best = (score, record)
-            elif fallback is None or G < fallback[2]:
+            elif contact is None and (fallback is None or G < fallback[2]):
                 fallback = record
             if not s.restarts or (0 <= s.max_restarts <= restarts):
                 break
@@ -564,6 +637,8 @@ class Solver:
             restarts += 1
         if best is not None:
             q, outcome, G, angle, perr, hist = best[1]
+        elif collided is not None:
+            q, outcome, G, angle, perr, hist = collided[0]
         else:
             q, outcome, G, angle, perr, hist = fallback
             q = robot.wrap(q)
@@ -576,10 +651,14 @@ class Solver:
                        for k in range(min(it + 1, len(hG))) if not np.isnan(hG[k])]
         objective = (problem.objective(q, q_seed) if problem.objective is not None else None)
         elapsed = time.perf_counter() - t0
-        return IKResult(q=q, success=status is Status.CONVERGED, status=status,
-                        iterations=iterations, restarts=restarts, position_error=float(perr),
-                        orientation_error=float(angle), elapsed=elapsed, objective=objective,
-                        message=message, history=history)
+        result = IKResult(q=q, success=status is Status.CONVERGED, status=status,
+                          iterations=iterations, restarts=restarts,
+                          position_error=float(perr), orientation_error=float(angle),
+                          elapsed=elapsed, objective=objective, message=message,
+                          history=history)
+        if best is None and collided is not None:
+            return self._in_collision(result, collided[1], t0)
+        return result
 
 
 def solve(robot: Robot, target, seed=None, tolerance: float | None = None,

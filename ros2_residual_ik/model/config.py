@@ -23,7 +23,9 @@ ROBOT_KEYS = frozenset({
     "kinematics", "robot_name", "base_frame", "tip_frame", "joint_names", "joint_types",
     "dh_a", "dh_alpha", "dh_d", "dh_theta", "lower_limits", "upper_limits", "max_velocity",
     "max_acceleration", "max_jerk", "joint_offsets", "base_xyz", "base_rpy", "tool_xyz",
-    "tool_rpy", "urdf_path", "robot_description", "joint_limits_path", "soft_limits"})
+    "tool_rpy", "urdf_path", "robot_description", "joint_limits_path", "soft_limits",
+    "srdf_path", "robot_description_semantic", "collision.enabled", "collision.padding",
+    "collision.package_dirs"})
 #: The node's own parameters (ros/parameters.py's table, and ros/conversions' fixed
 #: frames), which the same file may set: load_robot leaves them to the node.
 #: test_unknown_settings.py holds this to the node's table.
@@ -45,6 +47,10 @@ NODE_KEYS = frozenset({
 #: Parameters of every ROS 2 node (rclpy's own), and their prefixes.
 ROS_KEYS = frozenset({"use_sim_time", "start_type_description_service"})
 ROS_PREFIXES = ("qos_overrides.",)
+#: Keys named by the user (a link, an obstacle): collision.capsules.<link>,
+#: collision.obstacles.<id>.<field>.
+COLLISION_PREFIXES = ("collision.capsules.", "collision.obstacles.")
+OPEN_PREFIXES = ROS_PREFIXES + COLLISION_PREFIXES
 
 
 def config_dirs() -> list[Path]:
@@ -301,8 +307,97 @@ def robot_from_parameters(params: dict, base_dir: str = ".") -> Robot:
     if joints:
         joints[0].origin = _transform(params, "base") @ joints[0].origin
     tip = tip @ _transform(params, "tool")
-    return Robot(joints, tip, name=name, base_frame=base_frame, tip_frame=tip_frame,
-                 solver_settings=solver)
+    robot = Robot(joints, tip, name=name, base_frame=base_frame, tip_frame=tip_frame,
+                  solver_settings=solver)
+    robot.collision_loader = collision_loader(params, robot, base_dir,
+                                              text if kind == "urdf" else None,
+                                              offsets if kind == "urdf" else None)
+    return robot
+
+
+def _path(params, key, base_dir):
+    value = params.get(key)
+    if not value:
+        return None
+    value = str(value)
+    return value if os.path.isabs(value) else os.path.join(base_dir, value)
+
+
+def collision_loader(params, robot, base_dir, urdf_text=None, offsets=None):
+    """What builds the robot's collision model on first use (Robot.collision): the URDF's
+    collision geometry, or the capsules of a DH robot file; the SRDF, padding and the
+    static obstacles (collision.obstacles.<id>.{shape, size, xyz, rpy}). None when
+    collision.enabled is false. The keys are checked here, at load."""
+    enabled = params.get("collision.enabled", True)
+    if not isinstance(enabled, bool):
+        raise ConfigError(f"must be true or false, got {enabled!r}", "collision.enabled")
+    padding = params.get("collision.padding", 0.0)
+    if isinstance(padding, bool) or not isinstance(padding, (int, float)) \
+            or not np.isfinite(padding) or padding < 0:
+        raise ConfigError(f"must be a finite number >= 0 [m], got {padding!r}",
+                          "collision.padding")
+    dirs = params.get("collision.package_dirs") or []
+    if isinstance(dirs, str):
+        dirs = [dirs]
+    if not isinstance(dirs, (list, tuple)) or not all(isinstance(d, str) for d in dirs):
+        raise ConfigError(f"must be a list of directories, got {dirs!r}",
+                          "collision.package_dirs")
+    dirs = [d if os.path.isabs(d) else os.path.join(base_dir, d) for d in dirs]
+    srdf = params.get("robot_description_semantic") or _path(params, "srdf_path", base_dir)
+    capsules = {k[len("collision.capsules."):]: v for k, v in params.items()
+                if k.startswith("collision.capsules.")}
+    obstacles = static_obstacles(params)
+    if not enabled:
+        return None
+    from . import collision
+
+    def load():
+        if urdf_text is not None:
+            model = collision.CollisionModel.from_urdf(
+                robot, urdf_text, srdf=collision.read_srdf(srdf) if srdf else None,
+                package_dirs=collision.package_dirs(dirs), padding=padding,
+                offsets=offsets, source=robot.name)
+        else:
+            model = collision.CollisionModel.from_capsules(robot, capsules, padding,
+                                                           source=robot.name)
+            if model is None:
+                import warnings
+                warnings.warn(collision.CollisionWarning(
+                    f"{robot.name}: no collision geometry (a DH robot file may list "
+                    "collision.capsules.<link>); solving without collision checks"),
+                    stacklevel=3)
+        if model is not None:
+            for item in obstacles:
+                model.world.add(item)
+        return model
+    return load
+
+
+OBSTACLE_FIELDS = ("shape", "size", "xyz", "rpy")
+
+
+def static_obstacles(params) -> list:
+    """The obstacles of collision.obstacles.<id>.{shape, size, xyz, rpy} (base frame)."""
+    from . import collision
+    found: dict = {}
+    for key, value in params.items():
+        if key.startswith("collision.obstacles."):
+            rest = key[len("collision.obstacles."):]
+            oid, _, name = rest.rpartition(".")
+            if not oid or name not in OBSTACLE_FIELDS:
+                raise ConfigError(f"expected collision.obstacles.<id>.<field> with a field "
+                                  f"of {', '.join(OBSTACLE_FIELDS)}", key)
+            found.setdefault(oid, {})[name] = value
+    out = []
+    for oid, fields in found.items():
+        where = f"collision.obstacles.{oid}"
+        if "shape" not in fields or "size" not in fields:
+            raise ConfigError("needs a shape and a size", where)
+        shape = collision.shape_from_values(str(fields["shape"]), fields["size"], where)
+        pose = xyz_rpy_transform(_array(fields, "xyz", 3, [0.0] * 3),
+                                 _array(fields, "rpy", 3, [0.0] * 3))
+        out.append(collision.obstacle(oid, shape, pose))
+    return out
 
 
 def known_keys() -> frozenset:
@@ -317,7 +412,7 @@ def check_keys(keys, where: str | None = None, spelling=lambda key: key) -> None
     ``where`` (the file)."""
     known = known_keys()
     for key in keys:
-        if key in known or key.startswith(ROS_PREFIXES):
+        if key in known or key.startswith(OPEN_PREFIXES):
             continue
         match = nearest(key, known)
         hint = f"did you mean {spelling(match)!r}?" if match else (
@@ -330,12 +425,16 @@ def check_keys(keys, where: str | None = None, spelling=lambda key: key) -> None
 
 
 def load_robot(path, base_link: str | None = None, tip_link: str | None = None,
-               **overrides) -> Robot:
+               srdf=None, **overrides) -> Robot:
     """A Robot from a ROS 2 parameter file, or from a URDF file with ``base_link`` and
-    ``tip_link``. Keyword ``overrides`` replace parameters (dotted names allowed as
-    ``solver__tolerance``). A key of the file or an override that nobody reads (the
-    robot model, the solver, the node) is a ConfigError naming the nearest known one."""
+    ``tip_link``. ``srdf`` (a path) gives the SRDF whose disabled collision pairs the
+    collision model leaves out. Keyword ``overrides`` replace parameters (dotted names
+    allowed as ``solver__tolerance``, ``collision__padding``). A key of the file or an
+    override that nobody reads (the robot model, the solver, the node) is a ConfigError
+    naming the nearest known one."""
     path = os.fspath(path)
+    if srdf is not None:
+        overrides["srdf_path"] = os.path.abspath(os.fspath(srdf))
     if path.lower().endswith(".urdf") or path.lower().endswith(".xml"):
         if not base_link or not tip_link:
             raise ConfigError("a URDF needs base_link= and tip_link=", "base_link")

@@ -1,4 +1,5 @@
 """The robot model: a serial chain of revolute, continuous and prismatic joints."""
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -10,6 +11,8 @@ JOINT_TYPES = ("revolute", "continuous", "prismatic")
 # A joint without a published jerk limit gets max_jerk = this x max_acceleration [1/s]:
 # its acceleration ramps to the limit in 50 ms.
 JERK_PER_ACCELERATION = 20.0
+_COLLISION_LOCK = threading.Lock()
+_UNSET = object()
 
 
 def wrap_angle(x):
@@ -159,6 +162,24 @@ class Robot:
         # the box random_q draws from: the limits, (-pi, pi] for continuous joints
         self._draw_low = np.where(self.limited, self.lower, -np.pi)
         self._draw_span = np.where(self.limited, self.upper, np.pi) - self._draw_low
+        # () -> CollisionModel | None, set by the robot file's loader (model/config.py)
+        self.collision_loader = None
+        self._collision = _UNSET
+
+    @property
+    def collision(self):
+        """The collision model (model/collision.py), built on first use from what the
+        robot was loaded with; None when there is no collision geometry."""
+        if self._collision is _UNSET:
+            with _COLLISION_LOCK:
+                if self._collision is _UNSET:
+                    loader = self.collision_loader
+                    self._collision = loader() if loader is not None else None
+        return self._collision
+
+    @collision.setter
+    def collision(self, model):
+        self._collision = model
 
     # -- description ---------------------------------------------------------------------
     @property

@@ -45,6 +45,7 @@ class Settings:
     random_seed: int | None = None
     seed_limit_tolerance: float = 1e-3  # seeds this close outside the limits are clipped
     history: bool = False
+    avoid_collisions: bool = False    # reject solutions in collision (robot.collision)
 
 
 SETTING_NAMES = {f.name for f in fields(Settings)}

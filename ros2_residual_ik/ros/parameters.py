@@ -217,11 +217,17 @@ _SOLVER_TEXT = {
     "max_restarts": "restart limit (-1: as many as the timeout allows)",
     "random_seed": "seed of the restarts' random numbers",
     "seed_limit_tolerance": "seeds this close outside a limit are clipped",
+    "avoid_collisions": "answer only solutions free of self- and world collision (the "
+                        "robot's collision geometry; a robot without any solves unchecked, "
+                        "with one warning)",
 }
+# The node's defaults where they differ from the core's: a node answers collision-free
+# (MoveIt's compute_ik with avoid_collisions), the Python API leaves it to the caller.
+_NODE_SOLVER_DEFAULTS = {"avoid_collisions": True}
 # Settings with a None default are declared only when the file sets them: a ROS
 # parameter has no null. `history` is a debugging aid of the core, not a node setting.
 SOLVER_PARAMETERS = [
-    ParameterSpec(f"solver.{f.name}", f.default,
+    ParameterSpec(f"solver.{f.name}", _NODE_SOLVER_DEFAULTS.get(f.name, f.default),
                   _SOLVER_TEXT.get(f.name, "solver setting (docs/solver.md: Options)"), anything)
     for f in fields(Settings) if f.default is not None and f.name != "history"]
 

@@ -70,4 +70,4 @@ def unknown_parameters(names) -> dict:
     robot model nor ROS itself), each with the nearest known name or None."""
     known = config.known_keys()
     return {name: nearest(name, known) for name in names
-            if name not in known and not name.startswith(config.ROS_PREFIXES)}
+            if name not in known and not name.startswith(config.OPEN_PREFIXES)}

@@ -82,11 +82,24 @@ class SolverSlot(Component):
                 warnings.showwarning(w.message, w.category, w.filename, w.lineno)
         return self.with_options(robot, values)
 
-    @staticmethod
-    def with_options(robot: Robot, values: dict) -> Solver:
-        """A Solver for ``robot`` with the ``solver.*`` settings of ``values``."""
+    def with_options(self, robot: Robot, values: dict) -> Solver:
+        """A Solver for ``robot`` with the ``solver.*`` settings of ``values``. Without
+        collision geometry, solver.avoid_collisions is dropped with one warning."""
+        options = parameters.solver_options(values)
+        if options.get("avoid_collisions"):
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                model = robot.collision
+            for w in caught:
+                self.logger.warning(f"collision model: {w.message}")
+            if model is None:
+                options["avoid_collisions"] = False
+                if getattr(self, "_warned_no_geometry", None) is not robot:
+                    self._warned_no_geometry = robot
+                    self.logger.warning(f"{robot.name} has no collision geometry: answers "
+                                        "and motions are not checked for collisions")
         try:
-            return Solver(robot, **parameters.solver_options(values))
+            return Solver(robot, **options)
         except (InvalidOptionError, TypeError) as exc:
             raise ConfigError(f"bad solver option: {exc}", "solver") from None
 
