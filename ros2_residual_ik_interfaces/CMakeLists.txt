@@ -6,10 +6,13 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
+find_package(shape_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Obstacle.msg"
+  "srv/ApplyObstacles.srv"
   "srv/SolveIK.srv"
-  DEPENDENCIES geometry_msgs sensor_msgs trajectory_msgs
+  DEPENDENCIES geometry_msgs sensor_msgs shape_msgs trajectory_msgs
 )
 
 # ROS 2 from PyPI wheels: the message packages' exported CMake targets name the include

@@ -9,7 +9,7 @@
 #   5. `pip install -e .` of the root package (console scripts residual-ik, residual_ik_node)
 #   6. interface packages built with CMake and installed into the venv: tf2_msgs (Jazzy's
 #      definitions, vendor/tf2_msgs; there is no tf2_msgs wheel), skipped when a tf2_msgs
-#      already imports, then ros2_residual_ik_interfaces (SolveIK.srv)
+#      already imports, then ros2_residual_ik_interfaces (SolveIK.srv, ApplyObstacles.srv, Obstacle.msg)
 #
 # Environment: VENV (default <repo>/.venv), PYTHON (default python3.11),
 #              SETUP_FORCE=1 to redo every step.
@@ -134,6 +134,6 @@ else
   say "tf2_msgs: provided by the environment"
 fi
 build_interface ros2_residual_ik_interfaces "$ROOT/ros2_residual_ik_interfaces" \
-  "from ros2_residual_ik_interfaces.srv import SolveIK; SolveIK.Request()"
+  "from ros2_residual_ik_interfaces.srv import SolveIK, ApplyObstacles; from ros2_residual_ik_interfaces.msg import Obstacle; SolveIK.Request(); Obstacle()"
 
 say "environment ready: $VENV"

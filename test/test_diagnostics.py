@@ -67,6 +67,21 @@ def test_frames_level():
     assert d.frames_level(window(SUCCESS, FRAME_TRANSFORM_FAILURE))[0] == d.WARN
 
 
+def test_collision_level_says_what_is_checked_and_what_was_refused():
+    from bench.real_urdfs import installed, load_with_srdf
+    if not installed("example-robot-data"):
+        pytest.skip("example-robot-data not installed")
+    robot = load_with_srdf("ur5")
+    level, message = d.collision_level(robot, {})
+    assert level == d.OK and "17 pairs and 0 obstacles" in message
+    level, message = d.collision_level(robot, {"targets_in_collision": 2,
+                                               "motions_in_collision": 1})
+    assert level == d.WARN and "2 teleop targets in collision, 1 motions" in message
+    plain = load_robot(config_path("seed_7dof"))
+    assert d.collision_level(plain, {})[1].startswith("no collision geometry")
+    assert d.collision_summary(robot)["collision model"] == "8 geometries, 17 pairs"
+
+
 def test_reporter_counts_per_period_and_names_each_status():
     robot = load_robot(config_path("seed_7dof"))
     reporter = d.Reporter("/left/residual_ik")
@@ -77,7 +92,8 @@ def test_reporter_counts_per_period_and_names_each_status():
     first = reporter.report(window=window(SUCCESS, SUCCESS), stats=stats, **kw)
     names = [s.name for s in first.status]
     assert names == ["left/residual_ik: IK solver", "left/residual_ik: joint states",
-                     "left/residual_ik: teleop", "left/residual_ik: frames"]
+                     "left/residual_ik: teleop", "left/residual_ik: frames",
+                     "left/residual_ik: collisions"]
     assert {s.hardware_id for s in first.status} == {"arm_1"}
     teleop_values = {kv.key: kv.value for kv in first.status[2].values}
     assert teleop_values["targets in period"] == "10"

@@ -54,13 +54,19 @@ class Capsule:
     length: float          # of the segment along z, centred on the origin
 
 
+@dataclass(frozen=True)
+class Cone:
+    radius: float          # of the base
+    length: float          # along z, centred on the origin
+
+
 @dataclass(frozen=True, eq=False)
 class Mesh:
     vertices: np.ndarray   # (k, 3)
     triangles: np.ndarray  # (m, 3) vertex indices
 
 
-SHAPES = {"box": 3, "sphere": 1, "cylinder": 2, "capsule": 2}
+SHAPES = {"box": 3, "sphere": 1, "cylinder": 2, "capsule": 2, "cone": 2}
 
 
 def shape_from_values(kind: str, size, where: str = "shape"):
@@ -81,11 +87,11 @@ def shape_from_values(kind: str, size, where: str = "shape"):
         return Box(tuple(v))
     if kind == "sphere":
         return Sphere(v[0])
-    return (Cylinder if kind == "cylinder" else Capsule)(v[0], v[1])
+    return {"cylinder": Cylinder, "capsule": Capsule, "cone": Cone}[kind](v[0], v[1])
 
 
 _DIMS = {"box": "x, y, z", "sphere": "radius", "cylinder": "radius, length",
-         "capsule": "radius, length"}
+         "capsule": "radius, length", "cone": "radius, length"}
 
 
 def _coal_geometry(shape):
@@ -98,6 +104,8 @@ def _coal_geometry(shape):
         return coal.Cylinder(shape.radius, shape.length)
     if isinstance(shape, Capsule):
         return coal.Capsule(shape.radius, shape.length)
+    if isinstance(shape, Cone):
+        return coal.Cone(shape.radius, shape.length)
     if isinstance(shape, Mesh):
         v = np.asarray(shape.vertices, dtype=float).reshape(-1, 3)
         t = np.asarray(shape.triangles, dtype=np.int64).reshape(-1, 3)

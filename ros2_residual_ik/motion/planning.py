@@ -176,3 +176,36 @@ class CommandTimeline:
 
     def sent(self, start: int, trajectory: Trajectory) -> None:
         self.start, self.trajectory = int(start), trajectory
+
+
+# Motions are checked at states this far apart in time, and between two of them at
+# joint-linear states no farther apart than the collision model's motion_step (a point of
+# the arm moves at most that far); over 5 ms a path leaves the straight joint line by at
+# most a_max x (5 ms)^2 / 8, 0.05 mrad at 15 rad/s^2.
+COLLISION_CHECK_PERIOD = 0.005
+
+
+def first_collision(trajectory: Trajectory, checker, start: float = 0.0,
+                    period: float = COLLISION_CHECK_PERIOD):
+    """(time [s], collision.Contact) of the first state of ``trajectory`` from ``start``
+    that collides, checked with ``checker`` (a CollisionChecker), or None."""
+    times = np.unique(np.concatenate([
+        np.arange(start, trajectory.duration, period), [trajectory.duration],
+        trajectory.times[trajectory.times > start]]))
+    model = checker.model
+    prev_t, prev_q = None, None
+    for t in times:
+        q = trajectory.at(float(t)).position
+        if prev_q is None:
+            contact = checker.contact(q)
+            if contact is not None:
+                return float(t), contact
+        else:
+            steps = model.motion_samples(prev_q, q)
+            for k in range(1, steps + 1):
+                s = k / steps
+                contact = checker.contact(prev_q + s * (q - prev_q))
+                if contact is not None:
+                    return float(prev_t + s * (t - prev_t)), contact
+        prev_t, prev_q = float(t), q
+    return None

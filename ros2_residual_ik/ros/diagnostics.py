@@ -22,12 +22,19 @@ The level logic is plain functions of numbers (``*_level``), tested without DDS.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from .codes import FAILURE, FRAME_TRANSFORM_FAILURE, SUCCESS
+from .codes import (
+    FAILURE,
+    FRAME_TRANSFORM_FAILURE,
+    GOAL_IN_COLLISION,
+    INVALID_MOTION_PLAN,
+    SUCCESS,
+)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", DiagnosticStatus.STALE: "STALE"}
@@ -103,6 +110,38 @@ def teleop_level(delta: dict, lag: float | None, t: Thresholds) -> tuple[bytes, 
     return OK, f"following: {solved} targets, lag {lag_ms}"
 
 
+def _collision_model(robot):
+    """The robot's collision model (built here if nothing has yet; its warning is the
+    solver slot's to log)."""
+    if robot is None:
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return robot.collision
+
+
+def collision_summary(robot) -> dict:
+    model = _collision_model(robot)
+    if model is None:
+        return {"collision model": "none"}
+    return {"collision model": f"{model.geometry.ngeoms} geometries, "
+                               f"{len(model.geometry.collisionPairs)} pairs",
+            "padding [m]": model.padding, "obstacles": len(model.world),
+            "motion check step [m]": model.motion_step}
+
+
+def collision_level(robot, delta: dict) -> tuple[bytes, str]:
+    if _collision_model(robot) is None:
+        return OK, "no collision geometry: answers and motions are not checked"
+    in_collision = delta.get("targets_in_collision", 0)
+    refused = delta.get("motions_in_collision", 0)
+    if in_collision or refused:
+        return WARN, (f"{in_collision} teleop targets in collision, {refused} motions "
+                      "refused as colliding (the last safe goal is kept)")
+    return OK, f"checking {len(robot.collision.geometry.collisionPairs)} pairs and " \
+               f"{len(robot.collision.world)} obstacles"
+
+
 def frames_level(window: Window) -> tuple[bytes, str]:
     failures = window.codes().get(FRAME_TRANSFORM_FAILURE, 0)
     if failures:
@@ -131,8 +170,9 @@ class Reporter:
     """Builds one DiagnosticArray per period from the node's counters; it remembers the
     previous counters to report what happened in the period."""
 
-    TELEOP_COUNTERS = ("targets_received", "targets_solved", "targets_superseded", "targets_stale",
-             "targets_failed")
+    TELEOP_COUNTERS = ("targets_received", "targets_solved", "targets_superseded",
+                       "targets_stale", "targets_failed", "targets_in_collision",
+                       "motions_in_collision")
 
     def __init__(self, node_name: str):
         self.prefix = node_name.lstrip("/")
@@ -175,6 +215,14 @@ class Reporter:
             **{f"{k} (total)": stats.get(k, 0) for k in self.TELEOP_COUNTERS},
         }
         name = self.prefix
+        collision_values = collision_summary(robot)
+        collision_values.update({
+            "targets in collision in period": delta["targets_in_collision"],
+            "motions refused in period": delta["motions_in_collision"],
+            "answers GOAL_IN_COLLISION in period": codes.get(GOAL_IN_COLLISION, 0),
+            "answers INVALID_MOTION_PLAN in period": codes.get(INVALID_MOTION_PLAN, 0),
+            "motions refused (total)": stats.get("motions_in_collision", 0),
+            "obstacle updates (total)": stats.get("obstacle_updates", 0)})
         statuses = [
             _status(f"{name}: IK solver", hardware_id,
                     solver_level(robot is not None, window, thresholds), solver_values),
@@ -183,6 +231,8 @@ class Reporter:
             _status(f"{name}: teleop", hardware_id,
                     teleop_level(delta, lag, thresholds), teleop_values),
             _status(f"{name}: frames", hardware_id, frames_level(window), frames),
+            _status(f"{name}: collisions", hardware_id,
+                    collision_level(robot, delta), collision_values),
         ]
         msg = DiagnosticArray(status=statuses)
         msg.header.stamp = stamp

@@ -23,7 +23,8 @@ COUNTERS = ("service_calls", "service_answered", "service_succeeded", "service_b
             "service_late", "service_in_node_max_ms", "guard_rejections",
             "targets_received", "targets_solved", "targets_superseded", "targets_stale",
             "targets_failed", "targets_unreachable", "targets_branch_jump",
-            "targets_approximate", "trajectories_published", "joint_states_refused")
+            "targets_approximate", "targets_in_collision", "motions_in_collision",
+            "obstacle_updates", "trajectories_published", "joint_states_refused")
 
 
 class Counters:

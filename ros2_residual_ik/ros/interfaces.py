@@ -25,3 +25,10 @@ def solve_ik_type():
             "  source install/setup.bash\n"
             "From this repository, `make setup` builds it into .venv.",
             name=INTERFACE_PACKAGE) from None
+
+
+def interfaces():
+    """The interface package's (msg, srv) modules (solve_ik_type's check first)."""
+    solve_ik_type()
+    return (importlib.import_module(f"{INTERFACE_PACKAGE}.msg"),
+            importlib.import_module(f"{INTERFACE_PACKAGE}.srv"))

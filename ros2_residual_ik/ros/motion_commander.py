@@ -8,9 +8,9 @@ from geometry_msgs.msg import PoseStamped
 from trajectory_msgs.msg import JointTrajectory
 
 from ..ik.solver import Solver
-from ..motion.planning import CommandTimeline, plan_motion
+from ..motion.planning import CommandTimeline, first_collision, plan_motion
 from ..motion.trajectory import MotionState
-from .codes import RequestError
+from .codes import INVALID_MOTION_PLAN, RequestError
 from .component import Component
 from .conversions import joint_trajectory
 
@@ -27,6 +27,7 @@ class MotionCommander(Component):
         self._guard = guard
         self._counters = counters
         self.timeline = CommandTimeline()
+        self._checker = None      # the motion check's CollisionChecker (under the lock)
 
     def configure(self) -> None:
         self._publisher = self._keep(
@@ -79,6 +80,8 @@ class MotionCommander(Component):
         the solver's tolerance). Call under the solve lock. (plan, message)"""
         plan = plan_motion(solver, reference, target, self._settings().trajectory,
                            goal=goal, **options)
+        if solver.with_options(**options).settings.avoid_collisions:
+            self._check_collisions(solver.robot, plan.trajectory)
         traj = self.timeline.prefix(now, takeover, reference).then(plan.trajectory)
         self._guard.verify(solver.with_options(**options).settings, solver.robot,
                            request_pose, plan.goal, frame_pose, traj, bound)
@@ -87,3 +90,17 @@ class MotionCommander(Component):
         self.timeline.sent(now, traj)
         self._counters.count("trajectories_published")
         return plan, msg
+
+    def _check_collisions(self, robot, trajectory) -> None:
+        """RequestError INVALID_MOTION_PLAN when the new motion passes through a
+        collision (the part already sent was checked when it was)."""
+        model = robot.collision
+        if self._checker is None or self._checker.model is not model:
+            self._checker = model.checker()
+        hit = first_collision(trajectory, self._checker)
+        if hit is not None:
+            t, contact = hit
+            self._counters.count("motions_in_collision")
+            raise RequestError(INVALID_MOTION_PLAN,
+                               f"the motion to the solution collides {t:.3f} s after it "
+                               f"takes over: {contact}; nothing was published")

@@ -8,6 +8,9 @@ Interfaces (names relative to the node's namespace; docs/node.md has the details
   subscribes joint_states      sensor_msgs/JointState                    JointStateMonitor
   subscribes target_pose       geometry_msgs/PoseStamped (latest wins)   TeleopFollower
   subscribes robot_description std_msgs/String, transient local          SolverSlot
+  subscribes robot_description_semantic  (the SRDF), the same            SolverSlot
+  subscribes ~/obstacles       ros2_residual_ik_interfaces/msg/Obstacle  ObstacleWorld
+  service    ~/apply_obstacles ros2_residual_ik_interfaces/srv/ApplyObstacles
   publishes  joint_trajectory  trajectory_msgs/JointTrajectory           MotionCommander
   publishes  ~/stats, /diagnostics, ~/markers                            Health
   subscribes /tf, /tf_static   tf2_msgs/TFMessage (tf.enabled)           TargetFrames
@@ -33,7 +36,6 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from ..errors import ConfigError, IKError, InvalidOptionError
-from ..ik.solver import Solver
 from . import parameters
 from .guard import AnswerGuard
 from .health import Counters, Health
@@ -45,6 +47,7 @@ from .solve_service import SolveService
 from .solver_slot import SolverSlot
 from .target_frames import TargetFrames
 from .teleop import TeleopFollower
+from .world import ObstacleWorld
 
 NODE_NAME = "residual_ik"
 
@@ -92,11 +95,12 @@ class ResidualIKNode(Node):
                                     MutuallyExclusiveCallbackGroup())
         self.teleop = TeleopFollower(self, self.clock, settings, self.slot, self.frames,
                                      self.commander, self.health)
+        self.world = ObstacleWorld(self, self.slot, self.frames, self.counters, state_group)
         self.slot.on_install += [lambda solver: self.joint_states.set_joints(
-            solver.robot.joint_names), self.commander.clear]
+            solver.robot.joint_names), self.commander.clear, self.world.adopt]
         # configured in this order, activated in it, and closed in the reverse
         self._inputs = [self.slot, self.joint_states, self.frames, self.guard,
-                        self.commander, self.health]
+                        self.commander, self.health, self.world]
         self._outputs = [self.health, self.service, self.teleop]
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if not self.MANAGED:            # a managed node waits for configure and activate
@@ -176,13 +180,14 @@ class ResidualIKNode(Node):
             return SetParametersResult(successful=True)
         # A new Solver is the validation of the solver settings (and of a new URDF).
         try:
-            if values.get("robot_description") != self._values.get("robot_description"):
+            if any(values.get(k) != self._values.get(k)
+                   for k in ("robot_description", "robot_description_semantic")):
                 solver = self.slot.build(dict(values, kinematics="urdf"))
             elif self.slot.solver is None:
                 return SetParametersResult(successful=False,
                                            reason="no robot model yet to check the settings on")
             else:
-                solver = Solver(self.slot.robot, **parameters.solver_options(values))
+                solver = self.slot.with_options(self.slot.robot, values)
         except (ConfigError, InvalidOptionError, TypeError, ValueError) as exc:
             return SetParametersResult(successful=False, reason=f"solver: {exc}")
         with self.slot.lock:

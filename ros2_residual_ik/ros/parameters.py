@@ -115,6 +115,9 @@ NODE_PARAMETERS = [
                   "ask for", positive),
     ParameterSpec("robot_description", "", "URDF text, used when kinematics is 'urdf'; a "
                   "change reloads the robot", text),
+    ParameterSpec("robot_description_semantic", "", "SRDF text: its disable_collisions "
+                  "pairs are not checked (also read from the robot_description_semantic "
+                  "topic)", text),
     ParameterSpec("teleop.approximate", False, "follow a target_pose without an exact "
                   "solution when the best effort is within teleop.approximate_max_error",
                   boolean),

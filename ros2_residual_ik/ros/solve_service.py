@@ -19,9 +19,11 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from ..errors import IKError
-from ..ik.solver import MODES
+from ..ik.solver import MODES, Status
 from .codes import (
+    COLLISION_CHECKING_UNAVAILABLE,
     FAILURE,
+    GOAL_IN_COLLISION,
     INVALID_GOAL_CONSTRAINTS,
     INVALID_ROBOT_STATE,
     NO_IK_SOLUTION,
@@ -246,7 +248,8 @@ class SolveService(Component):
                                f"mode {shorten(request.mode)}; expected '' or one of "
                                f"{', '.join(MODES)}")
         options = {"mode": request.mode or None, "timeout": timeout or None,
-                   "position_only": True if request.position_only else None}
+                   "position_only": True if request.position_only else None,
+                   "avoid_collisions": collision_option(robot, request.collisions)}
         T, note, frame_pose = self._frames.target_in_base(robot, request.target)
         too_long = joint_state_size_error(request.seed,
                                           settings.limits.max_joint_state_length)
@@ -267,6 +270,10 @@ class SolveService(Component):
         response.orientation_error = result.orientation_error
         response.iterations = int(result.iterations)
         response.solve_time = result.elapsed
+        if result.status is Status.IN_COLLISION:
+            raise RequestError(GOAL_IN_COLLISION,
+                               f"no collision-free IK solution: {result.message}; the "
+                               "colliding solution is in solution")
         if not result.success:
             raise RequestError(NO_IK_SOLUTION,
                                f"no IK solution ({result.status.value}): {result.message}; "
@@ -287,3 +294,22 @@ class SolveService(Component):
         response.success = True
         response.error_code = SUCCESS
         response.message = message
+
+
+def collision_option(robot, collisions: int) -> bool | None:
+    """The avoid_collisions option of a request's ``collisions`` field (None: the node's
+    default). Raises RequestError for an unknown value, or AVOID without geometry."""
+    if collisions == SolveIK.Request.COLLISIONS_DEFAULT:
+        return None
+    if collisions == SolveIK.Request.COLLISIONS_IGNORE:
+        return False
+    if collisions == SolveIK.Request.COLLISIONS_AVOID:
+        if robot.collision is None:
+            raise RequestError(COLLISION_CHECKING_UNAVAILABLE,
+                               f"collisions AVOID: {robot.name} has no collision geometry "
+                               "(a URDF's <collision> elements, or collision.capsules in "
+                               "the robot file)")
+        return True
+    raise RequestError(INVALID_GOAL_CONSTRAINTS,
+                       f"collisions {collisions}; expected 0 (DEFAULT), 1 (AVOID) or 2 "
+                       "(IGNORE)")

@@ -50,6 +50,9 @@ class SolverSlot(Component):
             self._keep(self._node.create_subscription(
                 String, "robot_description", self._on_robot_description, latched,
                 callback_group=self._group))
+            self._keep(self._node.create_subscription(
+                String, "robot_description_semantic", self._on_robot_description_semantic,
+                latched, callback_group=self._group))
             if not values.get("robot_description") and not values.get("urdf_path"):
                 self.logger.info("waiting for the URDF on robot_description")
                 return
@@ -137,11 +140,33 @@ class SolverSlot(Component):
         return local.solver
 
     def _on_robot_description(self, msg: String) -> None:
-        values = dict(self._values(), kinematics="urdf", robot_description=msg.data)
+        self._urdf = msg.data
+        self._rebuild("robot_description")
+
+    def _on_robot_description_semantic(self, msg: String) -> None:
+        """The SRDF (as move_group's launch files publish it): its disabled collision
+        pairs are left out of the collision checks from now on."""
+        self._srdf = msg.data
+        if self.solver is None and not getattr(self, "_urdf", None) \
+                and not self._values().get("robot_description") \
+                and not self._values().get("urdf_path"):
+            return        # the URDF comes later, and the SRDF with it
+        self._rebuild("robot_description_semantic")
+
+    def _rebuild(self, what: str) -> None:
+        values = dict(self._values(), kinematics="urdf")
+        if getattr(self, "_urdf", None):
+            values["robot_description"] = self._urdf
+        if getattr(self, "_srdf", None):
+            values["robot_description_semantic"] = self._srdf
         try:
             solver = self.build(values)
         except ConfigError as exc:
-            self.logger.error(f"robot_description refused: {exc}")
+            self.logger.error(f"{what} refused: {exc}")
             return
         with self.lock:
             self.install(solver)
+        model = solver.robot.collision
+        if what == "robot_description_semantic" and model is not None:
+            self.logger.info(f"SRDF applied: {len(model.geometry.collisionPairs)} "
+                             "collision pairs checked")

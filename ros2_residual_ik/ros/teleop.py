@@ -13,7 +13,16 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from ..errors import IKError
-from .codes import FAILURE, NO_IK_SOLUTION, PLANNING_FAILED, SUCCESS, RequestError, request_error
+from ..ik.solver import Status
+from .codes import (
+    FAILURE,
+    GOAL_IN_COLLISION,
+    NO_IK_SOLUTION,
+    PLANNING_FAILED,
+    SUCCESS,
+    RequestError,
+    request_error,
+)
 from .component import Component
 from .conversions import stamp_seconds
 
@@ -129,6 +138,11 @@ class TeleopFollower(Component):
             takeover = commander.takeover(now)
             reference = commander.reference_state(now, takeover)
             result = solver.solve(T, robot.wrap(reference.position))
+            if result.status is Status.IN_COLLISION:
+                self._counters.count("targets_in_collision")
+                self.logger.warning(f"target_pose in collision ({result.contact}); keeping "
+                                    "the last safe goal", throttle_duration_sec=1.0)
+                return result.q.tolist(), GOAL_IN_COLLISION
             if not result.success and not self._approximate(result):
                 self._counters.count("targets_unreachable")
                 self.logger.warning(f"target_pose unreachable ({result.message}); keeping "
