@@ -238,3 +238,29 @@ def test_collisions_avoid_without_geometry_is_unavailable(context):
         assert res.error_code == C.INVALID_GOAL_CONSTRAINTS
     finally:
         h.close()
+
+
+def test_markers_show_the_obstacles_and_the_pair_in_collision(reference):
+    from ros2_residual_ik.model import collision
+    from ros2_residual_ik.ros import markers
+    robot = load_with_srdf("ur5")
+    q = np.array([0.0, -1.0, 2.9, 0.0, 0.0, 0.0])        # forearm into the upper arm
+    contact = robot.collision.checker().contact(q)
+    assert contact is not None
+    T = np.eye(4)
+    T[:3, 3] = [0.5, 0.0, 0.2]
+    robot.collision.world.add(collision.obstacle("crate", collision.Box((0.1, 0.2, 0.3)), T))
+    shown = markers.world_markers("base_link", None, robot.collision.world.obstacles(),
+                                  contact)
+    crate = [m for m in shown.markers if m.action == m.ADD]
+    assert len(crate) == 1 and crate[0].type == crate[0].CUBE
+    assert (crate[0].scale.x, crate[0].scale.y, crate[0].scale.z) == (0.1, 0.2, 0.3)
+    assert crate[0].pose.position.x == 0.5 and crate[0].color.r < 0.7   # grey: not hit
+    red = markers.contact_markers("base_link", None, robot.collision, q, contact)
+    spheres = [m for m in red.markers if m.action == m.ADD]
+    assert len(spheres) >= 2 and all(m.color.r > 0.8 for m in spheres)
+    # each sphere holds its link's frame origin region: the two links' origins are close
+    frames = robot.fk(q, all_frames=True)
+    centres = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z]
+                        for m in spheres])
+    assert np.min(np.linalg.norm(centres[:, None] - frames[None, :, :3, 3], axis=2)) < 0.6

@@ -320,6 +320,28 @@ class CollisionModel:
     def checker(self) -> CollisionChecker:
         return CollisionChecker(self)
 
+    def link_spheres(self, q, links) -> list[tuple[np.ndarray, float]]:
+        """(centre in the base frame, radius) of a sphere around each named link's
+        geometry at ``q`` (for display)."""
+        pin = _pin()
+        data = self.model.createData()
+        gdata = pin.GeometryData(self.geometry)
+        pin.updateGeometryPlacements(self.model, data, self.geometry, gdata,
+                                     self.configuration(np.asarray(q, dtype=float)))
+        base_inv = self.base_placement.inverse()
+        out = []
+        for k, g in enumerate(self.geometry.geometryObjects):
+            if self.links[k] in links:
+                g.geometry.computeLocalAABB()
+                box = g.geometry.aabb_local
+                centre_local = 0.5 * (np.asarray(box.min_) + np.asarray(box.max_))
+                radius = 0.5 * float(np.linalg.norm(np.asarray(box.max_)
+                                                    - np.asarray(box.min_)))
+                placement = base_inv * gdata.oMg[k]
+                out.append((placement.rotation @ centre_local + placement.translation,
+                            radius))
+        return out
+
     # -- builders ------------------------------------------------------------------------
     @classmethod
     def from_urdf(cls, robot, urdf_xml: str, srdf: str | None = None,

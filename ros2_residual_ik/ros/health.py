@@ -15,9 +15,9 @@ from visualization_msgs.msg import MarkerArray
 from ..errors import IKError
 from ..oracle import pose_errors
 from . import diagnostics
-from .codes import CODE_NAMES, RequestError
+from .codes import CODE_NAMES, GOAL_IN_COLLISION, RequestError
 from .component import Component
-from .markers import answer_markers
+from .markers import answer_markers, contact_markers, world_markers
 
 COUNTERS = ("service_calls", "service_answered", "service_succeeded", "service_busy",
             "service_late", "service_in_node_max_ms", "guard_rejections",
@@ -66,6 +66,7 @@ class Health(Component):
         self._reporter = diagnostics.Reporter(node.get_fully_qualified_name())
         self._window_start = time.monotonic()
         self._outcome = None        # (target PoseStamped, q or None, code), not drawn yet
+        self._checker = None        # the markers' CollisionChecker (the markers' thread)
         self.last_target_lag = None     # receive -> publish of the last teleop target [s]
 
     def configure(self) -> None:
@@ -149,5 +150,23 @@ class Health(Component):
         if target is not None and reached is not None:
             dp, dr = pose_errors(target, reached)
             label += f": {dp:.2g} m, {dr:.2g} rad"
+        stamp = self._clock.stamp()
         self._markers_pub.publish(answer_markers(
-            robot.base_frame, self._clock.stamp(), code, label, target, reached, s.scale))
+            robot.base_frame, stamp, code, label, target, reached, s.scale))
+        self._publish_collision_markers(robot, q, code, stamp)
+
+    def _publish_collision_markers(self, robot, q, code, stamp) -> None:
+        """The world's obstacles, and the pair in collision of a GOAL_IN_COLLISION
+        answer (its colliding solution) in red."""
+        model = diagnostics._collision_model(robot)
+        if model is None:
+            return
+        contact = None
+        if code == GOAL_IN_COLLISION and q is not None and len(q) == robot.n:
+            if self._checker is None or self._checker.model is not model:
+                self._checker = model.checker()
+            contact = self._checker.contact(np.asarray(q, dtype=float))
+        self._markers_pub.publish(world_markers(robot.base_frame, stamp,
+                                                model.world.obstacles(), contact))
+        self._markers_pub.publish(contact_markers(robot.base_frame, stamp, model, q,
+                                                  contact))
