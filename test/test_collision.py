@@ -123,7 +123,7 @@ def test_a_target_whose_nearest_solution_collides_gets_a_free_one(ur5):
             break
     else:
         pytest.fail("no target whose first solution collides")
-    a = Solver(ur5).solve(T, avoid_collisions=True)
+    a = Solver(ur5, timeout=0.05).solve(T, avoid_collisions=True)
     assert a.success and a.status is Status.CONVERGED
     assert_solution(ur5, a.q, T)
     assert checker.contact(a.q) is None and not mesh_contact(ur5, a.q)
