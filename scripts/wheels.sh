@@ -17,7 +17,6 @@ ROS_RUNTIME=(
   ros-jazzy-visualization-msgs
   ros-jazzy-lifecycle-msgs
   ros-jazzy-shape-msgs
-  ros-jazzy-std-srvs
 )
 # The wheels leave out some dependency declarations, so the whole ament_cmake / rosidl
 # family is listed, not only rosidl-default-generators.

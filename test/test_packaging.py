@@ -22,7 +22,8 @@ PACKAGE = "ros2_residual_ik"
 IMPLIED = {"rclpy.lifecycle": "lifecycle_msgs"}
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
                "numba": "python3-numba", "setuptools": "python3-setuptools",
-               "ruckig": "python3-ruckig-pip", "llvmlite": "python3-llvmlite"}
+               "ruckig": "python3-ruckig-pip", "llvmlite": "python3-llvmlite",
+               "pinocchio": "pinocchio", "coal": "pinocchio"}   # pin: pinocchio with coal
 
 
 def manifest(path):

@@ -299,7 +299,8 @@ def test_diagnostics_report_the_node_at_1_hz(ik):
             "requests in period"]) >= 2
     assert wait_for(reported, 5.0)
     got = statuses(listener.latest(lambda m: "IK solver" in statuses(m)))
-    assert set(got) == {"IK solver", "joint states", "teleop", "frames"}
+    assert set(got) == {"IK solver", "joint states", "teleop", "frames", "collisions"}
+    assert values(got["collisions"])["collision model"] == "none"   # seed_7dof: DH, no capsules
     solver = got["IK solver"]
     assert solver.hardware_id == "seed_7dof"
     v = values(solver)
