@@ -53,8 +53,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from bench.common import (RESULTS, load_average, percentiles, progress,  # noqa: E402
-                          report_header, write_report)
+from bench.common import RESULTS, load_average, percentiles, progress, report_header, write_report  # noqa: E402
 from bench.ik_bench import SEED_KINDS, sample_seeds  # noqa: E402
 from bench.real_urdfs import ARMS_BY_NAME, load_with_srdf, srdf_path, urdf_path  # noqa: E402
 from ros2_residual_ik import Solver  # noqa: E402
@@ -449,10 +448,11 @@ def targets(report):
     panda = report["arms"].get("panda")
     if panda:
         c = panda["scenarios"]["self"]["check_cost"]
+        worst = max(c["random"]["median_us"], c["free"]["median_us"])
         out.append(f"one self-collision check, panda hulls: median "
                    f"{c['random']['median_us']:.1f} µs on random states, "
                    f"{c['free']['median_us']:.1f} µs on free states — target ≤ 30 µs: "
-                   f"{'met' if max(c['random']['median_us'], c['free']['median_us']) <= 30 else 'not met'}")
+                   f"{'met' if worst <= 30 else 'not met'}")
     return out
 
 

@@ -291,3 +291,40 @@ def _translation(p):
     T = np.eye(4)
     T[:3, 3] = p
     return T
+
+
+@pytest.mark.parametrize("padding", [0.0, 0.02])
+def test_the_broadphase_misses_no_pair(padding):
+    """CollisionChecker.contact culls pairs by bounding boxes first; on random states,
+    with padding and a world of boxes, it finds a collision whenever checking every pair
+    one by one does, and the pair it names is closer than the padding (coal's distance)."""
+    import pinocchio as pin
+    robot = load_with_srdf("panda", **{"collision.padding": padding})
+    world = robot.collision.world
+    for k, xyz in enumerate(([0.5, 0.0, 0.3], [0.0, 0.5, 0.5], [-0.4, -0.3, 0.2])):
+        world.add(collision.obstacle(f"b{k}", collision.Box((0.1, 0.2, 0.1)),
+                                     _translation(xyz)))
+    checker = robot.collision.checker()
+    checker.contact(robot.mid)
+    geometry = checker._geometry
+    gdata = pin.GeometryData(geometry)
+    for request in gdata.collisionRequests:
+        request.security_margin = padding
+    data = robot.collision.model.createData()
+    index = {}
+    for k, p in enumerate(geometry.collisionPairs):
+        index.setdefault((checker._names[p.first], checker._names[p.second]), []).append(k)
+    rng = np.random.default_rng(23)
+    hits = 0
+    for _ in range(400):
+        q = robot.random_q(rng)
+        c = checker.contact(q)
+        plain = pin.computeCollisions(robot.collision.model, data, geometry, gdata,
+                                      robot.collision.configuration(q), True)
+        assert c is not None or not plain, q
+        if c is not None:
+            hits += 1
+            closest = min(pin.computeDistance(geometry, gdata, k).min_distance
+                          for k in index[(c.first, c.second)])
+            assert closest <= padding + 1e-6, (q, c, closest)
+    assert 20 < hits < 400

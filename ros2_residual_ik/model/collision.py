@@ -281,14 +281,26 @@ class CollisionModel:
     def configuration(self, q) -> np.ndarray:
         """pinocchio's configuration for the chain's joint values ``q``; the joints off
         the chain (fingers) at their neutral values."""
-        pin = _pin()
-        qp = pin.neutral(self.model)
-        for i, (idx, nq) in enumerate(self.q_index):
-            v = q[i] + self.offsets[i]
-            if nq == 1:
-                qp[idx] = v
-            else:          # a continuous joint: (cos, sin)
-                qp[idx], qp[idx + 1] = math.cos(v), math.sin(v)
+        maps = self.__dict__.get("_q_maps")
+        if maps is None:      # once: index arrays instead of a loop per call
+            one = np.array([nq == 1 for _, nq in self.q_index], dtype=bool)
+            idx = np.array([i for i, _ in self.q_index], dtype=np.int64).reshape(-1)
+            # the common chain: revolute/prismatic joints at consecutive indices
+            block = slice(int(idx[0]), int(idx[0]) + len(idx)) if one.all() and len(idx) \
+                and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))) else None
+            maps = self._q_maps = (_pin().neutral(self.model), block, bool(
+                np.any(self.offsets)), one, idx[one], ~one, idx[~one])
+        neutral, block, offset, one, at_one, two, at_two = maps
+        qp = neutral.copy()
+        if block is not None:
+            qp[block] = q
+            if offset:
+                qp[block] += self.offsets
+            return qp
+        v = np.asarray(q, dtype=float).reshape(-1) + self.offsets
+        qp[at_one] = v[one]
+        qp[at_two] = np.cos(v[two])     # continuous joints: (cos, sin)
+        qp[at_two + 1] = np.sin(v[two])
         return qp
 
     def _reach(self, robot):
@@ -564,6 +576,9 @@ class CollisionChecker:
         if m.padding > 0:
             for request in gdata.collisionRequests:
                 request.security_margin = m.padding
+        # a broadphase (bounding boxes, padding included) culls the pairs far apart
+        self._manager = pin.BroadPhaseManager_NaiveCollisionManager(m.model, geometry,
+                                                                    gdata)
         self._geometry, self._gdata, self._names = geometry, gdata, names
         self._version = version
 
@@ -572,9 +587,11 @@ class CollisionChecker:
         self._sync()
         pin, m = self._pin, self.model
         qp = m.configuration(q)
-        if not pin.computeCollisions(m.model, self._data, self._geometry, self._gdata, qp,
-                                     True):
+        if not pin.computeCollisions(m.model, self._data, self._manager, qp, True):
             return None
+        # in collision (rare for a candidate): the pairs in order name the first one, at
+        # the placements the broadphase computed
+        pin.computeCollisions(self._geometry, self._gdata, True)
         for k, result in enumerate(self._gdata.collisionResults):
             if result.isCollision():
                 p = self._geometry.collisionPairs[k]
