@@ -328,3 +328,26 @@ def test_the_broadphase_misses_no_pair(padding):
                           for k in index[(c.first, c.second)])
             assert closest <= padding + 1e-6, (q, c, closest)
     assert 20 < hits < 400
+
+
+def test_the_shipped_panda_capsules_hold_the_urdf_meshes(panda):
+    """config/panda.yaml's capsules (scripts/fit_capsules.py) hold example-robot-data's
+    panda meshes: a state the mesh check finds in collision, the capsules find in
+    collision too; and the mid-limit and home states are free."""
+    import os
+
+    from bench.common import home
+    robot = load_robot(os.path.join(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__))), "config", "panda.yaml"))
+    checker = robot.collision.checker()
+    assert checker.contact(robot.mid) is None and checker.contact(home(robot)) is None
+    ready = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+    assert checker.contact(ready) is None
+    rng = np.random.default_rng(29)
+    mesh_hits = 0
+    for _ in range(300):
+        q = robot.random_q(rng)
+        if mesh_contact(panda, q):
+            mesh_hits += 1
+            assert checker.contact(q) is not None, q
+    assert mesh_hits >= 5
