@@ -248,7 +248,7 @@ def capsules(robot, urdf_xml, package_dirs, margin=0.0, max_pieces=1):
 
 
 def main(argv=None):
-    from bench.real_urdfs import ARMS_BY_NAME, urdf_path
+    from bench.real_urdfs import ARMS_BY_NAME, srdf_path, urdf_path
     from ros2_residual_ik import load_robot
     from ros2_residual_ik.model import collision
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -258,6 +258,9 @@ def main(argv=None):
                         help="the DH robot file whose link frames the URDF's must match")
     parser.add_argument("--margin", type=float, default=0.0,
                         help="added to every radius [m]")
+    parser.add_argument("--srdf", default=None,
+                        help="the SRDF whose disabled pairs are listed (default: "
+                             "example-robot-data's panda.srdf)")
     parser.add_argument("--pieces", type=int, default=1,
                         help="up to this many capsules per URDF link (the least volume)")
     args = parser.parse_args(argv)
@@ -266,6 +269,7 @@ def main(argv=None):
     fitted, mismatch = capsules(robot, open(path).read(), collision.package_dirs(),
                                 args.margin, args.pieces)
     name = os.path.relpath(path, os.path.dirname(os.path.dirname(os.path.dirname(path))))
+    srdf = args.srdf or srdf_path("panda")
     print(f"    collision:\n"
           f"      # Bounding capsules [x0, y0, z0, x1, y1, z1, radius] in each link's frame, from\n"
           f"      # scripts/fit_capsules.py --pieces {args.pieces} on the collision meshes of\n"
@@ -273,14 +277,26 @@ def main(argv=None):
           f"      # {mismatch:.0e}): up to {args.pieces} per URDF link (slabs along its PCA axis "
           f"when that\n"
           f"      # holds it in less volume), each on a principal axis and holding every mesh\n"
-          f"      # vertex; fingers open and closed. No SRDF here: links 5 and 7 (which the SRDF\n"
-          f"      # disables, their meshes touch at q = 0) are checked: a folded wrist collides.\n"
+          f"      # vertex; fingers open and closed. Keys: <link frame>.<URDF link>.\n"
           f"      capsules:")
+    links = []
     for key, items in fitted.items():
-        print(f"        # {', '.join(dict.fromkeys(link for link, _ in items))}")
-        rows = [", ".join(f"{v + 0.0:.{DIGITS}f}" for v in values) for _, values in items]
-        indent = " " * (len(key) + 11)
-        print(f"        {key}: [" + f",\n{indent}".join(rows) + "]")
+        by_link = {}
+        for link, values in items:
+            by_link.setdefault(link, []).append(values)
+        for link, rows in by_link.items():
+            links.append(link)
+            name = key if link == key else f"{key}.{link}"
+            text = [", ".join(f"{v + 0.0:.{DIGITS}f}" for v in values) for values in rows]
+            indent = " " * (len(name) + 11)
+            print(f"        {name}: [" + f",\n{indent}".join(text) + "]")
+    pairs = sorted(tuple(sorted(p)) for p in collision.disabled_pairs(srdf)
+                   if len(p) == 2 and set(p) <= set(links))
+    print(f"      # the disable_collisions pairs of {os.path.basename(srdf)} (example-robot-data)\n"
+          f"      # between these links, two by two")
+    flat = [f'"{x}"' for p in pairs for x in p]
+    rows = [", ".join(flat[i:i + 4]) for i in range(0, len(flat), 4)]
+    print("      disabled_pairs: [" + ",\n                       ".join(rows) + "]")
 
 
 if __name__ == "__main__":

@@ -351,3 +351,32 @@ def test_the_shipped_panda_capsules_hold_the_urdf_meshes(panda):
             mesh_hits += 1
             assert checker.contact(q) is not None, q
     assert mesh_hits >= 5
+
+
+def test_a_robot_file_disables_pairs_and_names_bodies_on_one_link_frame():
+    from ros2_residual_ik.model.config import find_robot_config
+    robot = load_robot(find_robot_config("panda"))
+    pairs = {frozenset(p) for p in robot.collision.pairs}
+    # the SRDF's pairs, in the file's collision.disabled_pairs, are not checked ...
+    assert frozenset(("panda_link5", "panda_link7")) not in pairs
+    assert frozenset(("panda_hand", "panda_link5")) not in pairs
+    # ... the others are, with the hand and fingers as bodies of their own on link 7
+    assert frozenset(("panda_leftfinger", "panda_link5")) in pairs
+    assert robot.collision.checker().contact(robot.mid) is None
+    params = {"collision.capsules.j2": [0, 0, 0, 0.5, 0, 0, 0.04],
+              "collision.capsules.j3.tool": [0, 0, 0, 0.5, 0, 0, 0.04],
+              "collision.capsules.base_link": [0, 0, 0, 0, 0, 0.15, 0.06]}
+    model = robot_from_parameters(_dh_params(**params)).collision
+    assert {frozenset(p) for p in model.pairs} == {frozenset(("base_link", "j2")),
+                                                    frozenset(("base_link", "tool"))}
+    model = robot_from_parameters(_dh_params(**params, **{
+        "collision.disabled_pairs": ["tool", "base_link"]})).collision
+    assert {frozenset(p) for p in model.pairs} == {frozenset(("base_link", "j2"))}
+    for bad, match in ((["tool"], "two by two"), (["tool", "elbow"], "no link 'elbow'"),
+                       ([1, 2], "two by two")):
+        with pytest.raises(ConfigError, match=match):
+            assert robot_from_parameters(_dh_params(**params, **{
+                "collision.disabled_pairs": bad})).collision is None
+    with pytest.raises(ConfigError, match="no link frame 'j9'"):
+        assert robot_from_parameters(_dh_params(**{
+            "collision.capsules.j9.x": [0] * 6 + [1]})).collision is None

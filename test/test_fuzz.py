@@ -163,6 +163,7 @@ def requests(draw):
     req.mode = sometimes(draw, good_modes, modes)
     req.position_only = draw(st.booleans())
     req.publish_trajectory = draw(st.booleans())
+    req.collisions = sometimes(draw, st.sampled_from([0, 1, 2]), st.integers(0, 255))
     return req
 
 

@@ -332,6 +332,24 @@ class CollisionModel:
     def checker(self) -> CollisionChecker:
         return CollisionChecker(self)
 
+    def disable_pairs(self, pairs) -> None:
+        """Leave the link pairs ``pairs`` [(a, b), ...] out of the checks (a robot file's
+        collision.disabled_pairs, as an SRDF's disable_collisions). Call before making
+        checkers. An unknown link name is a ConfigError."""
+        if not pairs:
+            return
+        known = set(self.links)
+        for a, b in pairs:
+            for name in (a, b):
+                if name not in known:
+                    raise ConfigError(f"no link {name!r} with collision geometry (known: "
+                                      f"{', '.join(sorted(known))})",
+                                      "collision.disabled_pairs")
+        drop = {frozenset(p) for p in pairs}
+        keep = [p for p in self.geometry.collisionPairs
+                if frozenset((self.links[p.first], self.links[p.second])) not in drop]
+        _set_pairs(self.geometry, keep)
+
     def link_spheres(self, q, links) -> list[tuple[np.ndarray, float]]:
         """(centre in the base frame, radius) of a sphere around each named link's
         geometry at ``q`` (for display)."""
@@ -413,9 +431,11 @@ class CollisionModel:
     @classmethod
     def from_capsules(cls, robot, capsules: dict, padding: float = 0.0,
                       source: str = "") -> CollisionModel | None:
-        """From capsules per link: ``{link: [x0, y0, z0, x1, y1, z1, radius, ...]}``, a
-        segment and a radius (7 numbers per capsule) in that link's frame. The links are
-        the base frame's name and the joint names (the link a joint moves)."""
+        """From capsules per link: ``{name: [x0, y0, z0, x1, y1, z1, radius, ...]}``, a
+        segment and a radius (7 numbers per capsule) in a link frame: the base frame's
+        name or a joint's name (the link that joint moves). ``<frame>.<link>`` names a
+        body of its own on that frame (a hand on the last link), for disabled pairs and
+        for what a contact reports."""
         pin = _pin()
         import coal
         if not capsules:
@@ -431,12 +451,14 @@ class CollisionModel:
         frames.update({name: i + 1 for i, name in enumerate(robot.joint_names)})
         geometry = pin.GeometryModel()
         links = []
-        for link, values in capsules.items():
-            key = f"collision.capsules.{link}"
-            if link not in frames:
-                raise ConfigError(f"no link {link!r}; capsules attach to the base frame "
-                                  f"{robot.base_frame!r} or a joint's link "
-                                  f"{robot.joint_names}", key)
+        for name, values in capsules.items():
+            key = f"collision.capsules.{name}"
+            frame, _, label = name.partition(".")
+            link = label or frame
+            if frame not in frames:
+                raise ConfigError(f"no link frame {frame!r}; capsules attach to the base "
+                                  f"frame {robot.base_frame!r} or a joint's link "
+                                  f"{robot.joint_names} (as <frame> or <frame>.<link>)", key)
             try:
                 v = np.asarray(values, dtype=float).reshape(-1)
             except (TypeError, ValueError) as exc:
@@ -449,13 +471,19 @@ class CollisionModel:
                 if r <= 0:
                     raise ConfigError(f"capsule {k}: the radius must be > 0", key)
                 placement, length = _segment_placement(a, b)
-                g = pin.GeometryObject(f"{link}_{k}", frames[link], pin.SE3(placement),
+                g = pin.GeometryObject(f"{link}_{k}", frames[frame], pin.SE3(placement),
                                        coal.Capsule(r, length))
                 geometry.addGeometryObject(g)
                 links.append(link)
         geometry.addAllCollisionPairs()
-        order = [robot.base_frame] + robot.joint_names
-        adjacent = {frozenset(p) for p in zip(order, order[1:], strict=False)}
+        # bodies on consecutive link frames are adjacent (a joint between them)
+        order = {name: i for i, name in enumerate([robot.base_frame] + robot.joint_names)}
+        frame_of = {}
+        for name in capsules:
+            frame, _, label = name.partition(".")
+            frame_of[label or frame] = order[frame]
+        adjacent = {frozenset((a, b)) for a in frame_of for b in frame_of
+                    if a != b and abs(frame_of[a] - frame_of[b]) == 1}
         _drop_pairs(geometry, links, adjacent)
         self = cls(robot, model, geometry, links, [(i, 1) for i in range(robot.n)],
                    np.zeros(robot.n), pin.SE3.Identity(), padding, source=source)

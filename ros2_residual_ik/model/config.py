@@ -25,7 +25,7 @@ ROBOT_KEYS = frozenset({
     "max_acceleration", "max_jerk", "joint_offsets", "base_xyz", "base_rpy", "tool_xyz",
     "tool_rpy", "urdf_path", "robot_description", "joint_limits_path", "soft_limits",
     "srdf_path", "robot_description_semantic", "collision.enabled", "collision.padding",
-    "collision.package_dirs"})
+    "collision.package_dirs", "collision.disabled_pairs"})
 #: The node's own parameters (ros/parameters.py's table, and ros/conversions' fixed
 #: frames), which the same file may set: load_robot leaves them to the node.
 #: test_unknown_settings.py holds this to the node's table.
@@ -346,6 +346,12 @@ def collision_loader(params, robot, base_dir, urdf_text=None, offsets=None):
     srdf = params.get("robot_description_semantic") or _path(params, "srdf_path", base_dir)
     capsules = {k[len("collision.capsules."):]: v for k, v in params.items()
                 if k.startswith("collision.capsules.")}
+    disabled = params.get("collision.disabled_pairs") or []
+    if not isinstance(disabled, (list, tuple)) or len(disabled) % 2 \
+            or not all(isinstance(x, str) for x in disabled):
+        raise ConfigError("must list link names two by two (each pair is not checked), "
+                          f"got {disabled!r}", "collision.disabled_pairs")
+    disabled = [(disabled[i], disabled[i + 1]) for i in range(0, len(disabled), 2)]
     obstacles = static_obstacles(params)
     if not enabled:
         return None
@@ -367,6 +373,7 @@ def collision_loader(params, robot, base_dir, urdf_text=None, offsets=None):
                     "collision.capsules.<link>); solving without collision checks"),
                     stacklevel=3)
         if model is not None:
+            model.disable_pairs(disabled)
             for item in obstacles:
                 model.world.add(item)
         return model

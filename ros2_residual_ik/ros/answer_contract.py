@@ -11,15 +11,19 @@ robustness tests and bench/robustness.py hold the node to these same rules.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
 from ..ik.solver import MODES, Settings
 from ..oracle import check_solution, limit_excess, pose_matrix
 from .codes import (
+    COLLISION_CHECKING_UNAVAILABLE,
     DOCUMENTED_CODES,
     FRAME_TRANSFORM_FAILURE,
+    GOAL_IN_COLLISION,
     INVALID_GOAL_CONSTRAINTS,
+    INVALID_MOTION_PLAN,
     INVALID_ROBOT_STATE,
     NO_IK_SOLUTION,
     PLANNING_FAILED,
@@ -45,8 +49,16 @@ class Context:
     Cartesian trajectories are on."""
 
     def __init__(self, robot, frames, tolerance=DEFAULTS.tolerance, state_fresh=False,
-                 has_objective=False, cartesian=False, state_may_be_bad=False):
+                 has_objective=False, cartesian=False, state_may_be_bad=False,
+                 avoid_collisions=True):
         self.robot = robot
+        # collision checking: the robot's geometry (a checker of its own for the answers)
+        # and the node's default (solver.avoid_collisions)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = robot.collision
+        self.checker = model.checker() if model is not None else None
+        self.avoid_collisions = avoid_collisions
         # garbage on joint_states may leave a state outside the limits: a request without
         # a seed may then be answered INVALID_ROBOT_STATE too
         self.state_may_be_bad = state_may_be_bad
@@ -117,6 +129,11 @@ def allowed_codes(ctx, request) -> set:
     if not _finite((p.x, p.y, p.z)) or not _finite(quaternion) \
             or all(v == 0.0 for v in quaternion):
         codes.add(INVALID_GOAL_CONSTRAINTS)
+    collisions = getattr(request, "collisions", 0)
+    if collisions not in (0, 1, 2):
+        codes.add(INVALID_GOAL_CONSTRAINTS)
+    elif collisions == 1 and ctx.checker is None:
+        codes.add(COLLISION_CHECKING_UNAVAILABLE)
     seed = request.seed
     if max(len(seed.name), len(seed.position), len(seed.velocity),
            len(seed.effort)) > MAX_JOINT_STATE_LENGTH:
@@ -137,7 +154,18 @@ def allowed_codes(ctx, request) -> set:
     codes |= {SUCCESS, NO_IK_SOLUTION}
     if request.publish_trajectory and ctx.cartesian:
         codes.add(PLANNING_FAILED)
+    if checks_collisions(ctx, request):
+        codes.add(GOAL_IN_COLLISION)
+        if request.publish_trajectory:
+            codes.add(INVALID_MOTION_PLAN)
     return codes
+
+
+def checks_collisions(ctx, request) -> bool:
+    """Whether the node checks ``request``'s answer for collisions."""
+    collisions = getattr(request, "collisions", 0)
+    return ctx.checker is not None and (
+        collisions == 1 or (collisions == 0 and ctx.avoid_collisions))
 
 
 def request_pose(ctx, request):
@@ -218,6 +246,10 @@ def answer_problems(ctx, request, response, over_dds=True) -> tuple[list, dict]:
     if code == SUCCESS:
         if list(response.solution.name) != robot.joint_names:
             problems.append("solution names differ from the robot's joints")
+        if checks_collisions(ctx, request) and q.shape == (robot.n,):
+            contact = ctx.checker.contact(q)
+            if contact is not None:
+                problems.append(f"SUCCESS IN COLLISION: {contact}")
         if verdict is None or not verdict.ok:
             problems.append("FALSE SUCCESS: " + (
                 "no pose or no solution" if verdict is None else
