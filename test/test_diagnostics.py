@@ -60,6 +60,9 @@ def test_teleop_levels():
     assert d.teleop_level(teleop(received=10, solved=6, superseded=4), 0.004, T)[0] == d.OK
     level, message = d.teleop_level(teleop(received=5, stale=5), None, T)
     assert level == d.ERROR and "none of 5" in message
+    # a held target publishes nothing, and is followed
+    level, message = d.teleop_level(dict(teleop(received=30), targets_held=30), 0.004, T)
+    assert level == d.OK and "30 targets (30 held)" in message
 
 
 def test_frames_level():

@@ -37,6 +37,7 @@ from bench.harness import NodeProcess
 from ros2_residual_ik import load_robot
 from ros2_residual_ik.model.config import read_parameter_file
 from ros2_residual_ik.motion.jtc_model import JointTrajectoryControllerModel, Message
+from ros2_residual_ik.motion.trajectory import Trajectory
 
 
 @pytest.fixture(scope="module")
@@ -385,18 +386,25 @@ def test_topic_target_publishes_a_controller_ready_trajectory(ik):
 
 
 def test_a_new_target_mid_motion_blends_without_a_jump(ik):
-    """Targets sent while the arm moves, the last one repeated (a held teleop device):
-    every replacement starts on the running command, so the controller executes the
-    stream within the velocity, acceleration and jerk limits in both bridge modes."""
+    """Targets sent while the arm moves, then the last one repeated (a held teleop
+    device): every replacement starts on the running command, so the controller executes
+    the stream within the velocity, acceleration and jerk limits in both bridge modes;
+    the repeats, which the running command already ends on, publish nothing."""
     robot = ik.robot
     ik.wait_idle()
     before = ik.traj_count()
-    targets = [near_home(robot, dq) for dq in (0.06, 0.12, 0.12, 0.12)]
+    targets = [near_home(robot, dq) for dq in (0.06, 0.09, 0.12)]
     for T in targets:
         send_target(ik, T)
         assert wait_for(lambda b=before: ik.traj_count() > b, 5.0)
         before = ik.traj_count()
         time.sleep(0.03)
+    held = ik.stats()["targets_held"]
+    for _ in range(2):
+        send_target(ik, targets[-1])
+        time.sleep(0.03)
+    assert wait_for(lambda: ik.stats()["targets_held"] == held + 2)
+    assert ik.traj_count() == before
     msgs = [m for _, m in ik.trajectories[-len(targets):]]
     for m in msgs[1:]:   # planned while the previous motion was still running
         assert np.any(np.abs(m.points[0].velocities) > 0)
@@ -407,15 +415,188 @@ def test_a_new_target_mid_motion_blends_without_a_jump(ik):
         assert dp < 1e-4 and dr < 1e-4
 
 
-def test_a_target_on_another_branch_is_refused_and_counted(ik):
+def test_a_nearby_target_whose_solutions_all_jump_is_refused_as_another_branch(ik):
+    """A target one Cartesian step away is not a far target: when even its nearest
+    solution moves a joint more than trajectory.max_joint_jump (here made tiny), it is
+    refused as a branch jump and nothing is published."""
     robot = ik.robot
     ik.wait_idle()
     stats, before = ik.stats(), ik.traj_count()
-    # the arm turned 1.5 rad about its base: every solution moves some joint > 0.5 rad
-    send_target(ik, robot.fk(Q_HOME + np.array([1.5, 0, 0, 0, 0, 0, 0])))
-    assert wait_for(lambda: ik.stats()["targets_branch_jump"]
-                    == stats["targets_branch_jump"] + 1)
-    assert ik.traj_count() == before
+    assert all(r.successful for r in ik.set_params(trajectory__max_joint_jump=1e-4))
+    try:
+        send_target(ik, near_home(robot, 0.002))
+        assert wait_for(lambda: ik.stats()["targets_branch_jump"]
+                        == stats["targets_branch_jump"] + 1)
+    finally:
+        assert all(r.successful for r in ik.set_params(trajectory__max_joint_jump=0.5))
+    assert ik.stats()["targets_far"] == stats["targets_far"]
+    assert_nothing_more_published(ik, before)
+
+
+def far_target(robot):
+    """The arm turned 1.5 rad about its base: every solution moves some joint > 0.5 rad
+    from home (trajectory.max_joint_jump), and the tip moves ~0.4 m."""
+    return robot.fk(Q_HOME + np.array([1.5, 0, 0, 0, 0, 0, 0]))
+
+
+def test_a_far_target_on_the_topic_is_reached_along_the_straight_tip_line(ik):
+    robot = ik.robot
+    ik.wait_idle()
+    stats, before = ik.stats(), ik.traj_count()
+    T = far_target(robot)
+    send_target(ik, T)
+    assert wait_for(lambda: ik.traj_count() == before + 1, 10.0)
+    assert wait_for(lambda: ik.stats()["targets_far"] == stats["targets_far"] + 1)
+    msg = ik.trajectories[-1][1]
+    # the same target again while the line runs (seconds): the command already ends on it
+    send_target(ik, T)
+    assert wait_for(lambda: ik.stats()["targets_held"] > stats["targets_held"])
+    assert ik.traj_count() == before + 1
+    check_controller_rules(robot, msg, T, start=Q_HOME)
+    for from_desired in (False, True):
+        P, V, A = execute_stream(robot, [msg], from_desired)
+        assert_within_motion_limits(robot, P, V, A)
+        dp, dr = pose_errors(robot, P[-1], T)
+        assert dp < 1e-4 and dr < 1e-4
+    # the commanded tip stays on the line from home to the target (waypoints 5 mm apart,
+    # a spline between them)
+    p0, p1 = robot.fk(Q_HOME)[:3, 3], T[:3, 3]
+    u = (p1 - p0) / np.linalg.norm(p1 - p0)
+    off = [np.linalg.norm((x := robot.fk(q)[:3, 3] - p0) - (x @ u) * u) for q in P[::10]]
+    assert max(off) < 1e-3, max(off)
+
+
+def test_a_far_target_whose_line_fails_is_refused_saying_where_and_why(ik):
+    robot = ik.robot
+    ik.wait_idle()
+    stats, before = ik.stats(), ik.traj_count()
+    assert all(r.successful for r in ik.set_params(trajectory__cartesian_max_waypoints=5))
+    try:
+        send_target(ik, far_target(robot))
+        assert wait_for(lambda: ik.stats()["targets_far_refused"]
+                        == stats["targets_far_refused"] + 1)
+    finally:
+        assert all(r.successful for r in
+                   ik.set_params(trajectory__cartesian_max_waypoints=1000))
+    note = ik.node.health.teleop_notes["last far target refused"]
+    assert "waypoints" in note, note
+    assert ik.stats()["targets_branch_jump"] == stats["targets_branch_jump"]
+    assert_nothing_more_published(ik, before)
+
+
+def test_a_held_target_the_command_rests_on_publishes_nothing(ik):
+    """A device republishing a pose the arm has reached: nothing is sent (each message
+    would be one more activation for the controller), counted as held; once joint_states
+    disagree with the command's end (the arm was moved), the same pose is planned again."""
+    robot = ik.robot
+    ik.wait_idle()
+    T = near_home(robot, 0.04)
+    before = ik.traj_count()
+    send_target(ik, T)
+    assert wait_for(lambda: ik.traj_count() == before + 1)
+    end = np.array(ik.trajectories[-1][1].points[-1].positions)
+    ik.wait_idle(end)                    # the motion ended; joint_states on its end
+    stats = ik.stats()
+    for _ in range(3):
+        send_target(ik, T)
+        time.sleep(0.05)
+    assert wait_for(lambda: ik.stats()["targets_held"] == stats["targets_held"] + 3)
+    assert ik.traj_count() == before + 1
+    ik.hold_state(Q_HOME)                # the arm is elsewhere: replanned
+    send_target(ik, T)
+    assert wait_for(lambda: ik.traj_count() == before + 2)
+    assert ik.stats()["targets_held"] == stats["targets_held"] + 3
+
+
+def trajectory_of(msg):
+    """A JointTrajectory as the node's Trajectory (a quintic between points)."""
+    m = message_of(msg)
+    return Trajectory(m.times * 1e-9, m.positions, m.velocities, m.accelerations)
+
+
+def test_joint_states_a_slow_link_delivers_late_still_agree_with_the_command(ik):
+    """joint_states stamped mid-motion arrive after the motion has ended (a slow link
+    back): compared with the command at their stamp they agree, so the next target is
+    planned from the command's end, and the stream stays within the limits; compared
+    with the end they would not, and the motion would start from a stale, moving state
+    behind a message that holds still until the takeover (a step of many times the
+    acceleration limit)."""
+    from sensor_msgs.msg import JointState
+    robot = ik.robot
+    ik.wait_idle()
+    before = ik.traj_count()
+    send_target(ik, near_home(robot, 0.05))
+    assert wait_for(lambda: ik.traj_count() == before + 1)
+    first = ik.trajectories[-1][1]
+    commander = ik.node.commander
+    assert wait_for(lambda: not commander.timeline.running(commander.now()), 10.0)
+    traj = trajectory_of(first)
+    t_mid = 0.5 * traj.duration
+    state = traj.at(t_mid)
+    assert np.max(np.abs(state.position - traj.positions[-1])) > 1e-2  # far from the end
+    stamp = first.header.stamp.sec * 10**9 + first.header.stamp.nanosec + int(t_mid * 1e9)
+    late = JointState()
+    late.header.stamp.sec, late.header.stamp.nanosec = stamp // 10**9, stamp % 10**9
+    late.name = list(robot.joint_names)
+    late.position = state.position.tolist()
+    late.velocity = state.velocity.tolist()
+
+    def arrived():
+        ik.js_pub.publish(late)
+        time.sleep(0.02)
+        got, _, _ = ik.node.joint_states.snapshot()
+        return np.allclose(got, state.position)
+    assert wait_for(arrived, 10.0)
+    T = near_home(robot, 0.07)
+    send_target(ik, T)
+    assert wait_for(lambda: ik.traj_count() == before + 2)
+    second = ik.trajectories[-1][1]
+    start = trajectory_of(second).at(0.0)
+    assert np.allclose(start.position, traj.positions[-1], atol=1e-9)
+    assert not np.any(start.velocity) and not np.any(start.acceleration)
+    for from_desired in (False, True):
+        P, V, A = execute_stream(robot, [first, second], from_desired)
+        assert_within_motion_limits(robot, P, V, A)
+        dp, dr = pose_errors(robot, P[-1], T)
+        assert dp < 1e-4 and dr < 1e-4
+
+
+def test_the_lead_grows_to_cover_the_delays_measured_up_to_its_maximum(ik):
+    """trajectory.max_replan_lead above replan_lead: joint_states stamped 80 ms before they
+    arrive (a slow link) make the lead at least that, and a new motion takes over that
+    late (the message holds the start until then), within the maximum; reported on
+    /diagnostics. With the maximum at 0 the lead is replan_lead again."""
+    from sensor_msgs.msg import JointState
+    robot = ik.robot
+    ik.wait_idle()
+    commander = ik.node.commander
+    assert all(r.successful for r in ik.set_params(trajectory__max_replan_lead=0.3))
+    try:
+        for _ in range(60):   # most of the node's window of 500 delays
+            old = ik.client_node.get_clock().now().nanoseconds - 80_000_000
+            msg = JointState()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = old // 10**9, old % 10**9
+            msg.name = list(robot.joint_names)
+            msg.position = Q_HOME.tolist()
+            ik.js_pub.publish(msg)
+            time.sleep(0.002)
+        window = ik.node.joint_states.link_delay
+        assert wait_for(lambda: window.percentile(50) is not None
+                        and window.percentile(50) >= 0.08)
+        lead = commander.lead()
+        assert 0.08 <= lead <= 0.3, lead
+        before = ik.traj_count()
+        send_target(ik, near_home(robot, 0.03))
+        assert wait_for(lambda: ik.traj_count() == before + 1)
+        msg = ik.trajectories[-1][1]
+        takeover = msg.points[1].time_from_start.sec + msg.points[1].time_from_start.nanosec * 1e-9
+        assert list(msg.points[1].positions) == list(msg.points[0].positions)
+        assert 0.08 <= takeover <= 0.3, takeover
+        notes = ik.node.health._teleop_notes(ik.node.health._settings())
+        assert 80.0 <= notes["replan lead in use [ms]"] <= 300.0, notes
+    finally:
+        assert all(r.successful for r in ik.set_params(trajectory__max_replan_lead=0.0))
+    assert commander.lead() == ik.node.get_parameter("trajectory.replan_lead").value
 
 
 def test_an_unreachable_target_keeps_the_last_goal(ik):

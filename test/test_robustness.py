@@ -137,7 +137,9 @@ def test_guard_withholds_the_success_a_conversion_bug_would_give(ik, monkeypatch
 
 def test_guard_withholds_the_teleop_trajectory_a_conversion_bug_would_give(ik, monkeypatch):
     robot = ik.robot
-    ik.hold_state(Q_HOME)
+    # the last test's motion (to the same goal) ends first: while it runs the command
+    # already ends on the target, which is then held (nothing published)
+    ik.wait_idle()
     assert wait_for(lambda: ik.target_pub.get_subscription_count() > 0)
     monkeypatch.setattr(target_frames, "matrix_from_pose",
                         turned_rotation(target_frames.matrix_from_pose))

@@ -40,7 +40,8 @@ NODE_KEYS = frozenset({
     "markers.enabled", "markers.scale",
     "trajectory.sample_period", "trajectory.velocity_scaling",
     "trajectory.acceleration_scaling", "trajectory.jerk_scaling", "trajectory.points",
-    "trajectory.replan_lead", "trajectory.state_tolerance", "trajectory.cartesian",
+    "trajectory.replan_lead", "trajectory.max_replan_lead", "trajectory.state_tolerance",
+    "trajectory.cartesian",
     "trajectory.cartesian_step", "trajectory.cartesian_angle_step",
     "trajectory.cartesian_max_waypoints", "trajectory.max_joint_jump",
     "fixed_frames.names", "fixed_frames.poses"})

@@ -38,6 +38,8 @@ class PlanningSettings:
     jerk_scaling: float = 1.0            # fraction of max_jerk
     points: str = "boundaries"           # joint motions: Ruckig's phase boundaries | sampled
     replan_lead: float = 0.02            # [s] a new motion takes over this long after "now"
+    max_replan_lead: float = 0.0         # [s] > replan_lead: the lead grows to cover the
+                                         # delays measured, up to this (0: fixed lead)
     state_tolerance: float = 1e-3        # [rad or m] commanded vs measured to plan from the
                                          # commanded end of the last motion
     cartesian: bool = False              # straight tip line (position lerp, rotation slerp)

@@ -22,7 +22,9 @@ The level logic is plain functions of numbers (``*_level``), tested without DDS.
 from __future__ import annotations
 
 import math
+import threading
 import warnings
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +37,36 @@ from .codes import (
     INVALID_MOTION_PLAN,
     SUCCESS,
 )
+
+
+class DelayWindow:
+    """The last ``size`` delays [s] of one kind (thread-safe: the callbacks add while the
+    diagnostics timer reads)."""
+
+    def __init__(self, size: int = 500):
+        self._values = deque(maxlen=size)
+        self._lock = threading.Lock()
+
+    def add(self, seconds: float) -> None:
+        if math.isfinite(seconds) and seconds >= 0.0:
+            with self._lock:
+                self._values.append(float(seconds))
+
+    def percentile(self, q: float) -> float | None:
+        """The ``q`` percentile [s], None before the first."""
+        with self._lock:
+            values = np.array(self._values)
+        return float(np.percentile(values, q)) if values.size else None
+
+    def summary(self) -> str:
+        """'median / p95 / max ms (n)', or 'n/a' before the first."""
+        with self._lock:
+            values = np.array(self._values)
+        if values.size == 0:
+            return "n/a"
+        p50, p95 = np.percentile(values, [50, 95]) * 1e3
+        return f"{p50:.1f} / {p95:.1f} / {values.max() * 1e3:.1f} ms ({values.size})"
+
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", DiagnosticStatus.STALE: "STALE"}
@@ -89,7 +121,8 @@ def joint_state_level(age: float, missing: list, t: Thresholds) -> tuple[bytes, 
 
 def teleop_level(delta: dict, lag: float | None, t: Thresholds) -> tuple[bytes, str]:
     received = delta.get("targets_received", 0)
-    solved = delta.get("targets_solved", 0)
+    held = delta.get("targets_held", 0)          # followed: the command already ends there
+    solved = delta.get("targets_solved", 0) + held
     stale = delta.get("targets_stale", 0)
     failed = delta.get("targets_failed", 0)
     superseded = delta.get("targets_superseded", 0)
@@ -107,7 +140,7 @@ def teleop_level(delta: dict, lag: float | None, t: Thresholds) -> tuple[bytes, 
         return WARN, f"{superseded} of {received} targets superseded (solver falls behind)"
     if lag is not None and lag > t.teleop_lag_warn:
         return WARN, f"teleop lag {lag_ms} > {t.teleop_lag_warn * 1e3:g} ms"
-    return OK, f"following: {solved} targets, lag {lag_ms}"
+    return OK, f"following: {solved} targets ({held} held), lag {lag_ms}"
 
 
 def _collision_model(robot):
@@ -172,7 +205,8 @@ class Reporter:
 
     TELEOP_COUNTERS = ("targets_received", "targets_solved", "targets_superseded",
                        "targets_stale", "targets_failed", "targets_in_collision",
-                       "motions_in_collision")
+                       "motions_in_collision", "targets_held", "targets_far",
+                       "targets_far_refused", "targets_branch_jump")
 
     def __init__(self, node_name: str):
         self.prefix = node_name.lstrip("/")
@@ -180,7 +214,7 @@ class Reporter:
 
     def report(self, *, stamp, hardware_id: str, robot, window: Window, stats: dict,
                joint_state: tuple, lag: float | None, thresholds: Thresholds,
-               frames: dict) -> DiagnosticArray:
+               frames: dict, teleop_notes: dict | None = None) -> DiagnosticArray:
         delta = {k: stats.get(k, 0) - self._last_counts.get(k, 0) for k in self.TELEOP_COUNTERS}
         self._last_counts = {k: stats.get(k, 0) for k in self.TELEOP_COUNTERS}
         seconds = max(window.seconds, 1e-9)
@@ -212,7 +246,11 @@ class Reporter:
             "dropped stale in period": delta["targets_stale"],
             "not followed in period": delta["targets_failed"],
             "last lag [ms]": lag * 1e3 if lag is not None else math.nan,
+            "held (nothing published) in period": delta["targets_held"],
+            "far, along a straight line, in period": delta["targets_far"],
+            "far, refused, in period": delta["targets_far_refused"],
             **{f"{k} (total)": stats.get(k, 0) for k in self.TELEOP_COUNTERS},
+            **(teleop_notes or {}),
         }
         name = self.prefix
         collision_values = collision_summary(robot)

@@ -3,6 +3,7 @@ diagnostic_updater publishes it) and RViz markers of the latest answer on ~/mark
 from __future__ import annotations
 
 import json
+import math
 import threading
 import time
 from collections import deque
@@ -23,7 +24,8 @@ COUNTERS = ("service_calls", "service_answered", "service_succeeded", "service_b
             "service_late", "service_in_node_max_ms", "guard_rejections",
             "targets_received", "targets_solved", "targets_superseded", "targets_stale",
             "targets_failed", "targets_unreachable", "targets_branch_jump",
-            "targets_approximate", "targets_in_collision", "motions_in_collision",
+            "targets_held", "targets_far", "targets_far_refused", "targets_approximate",
+            "targets_in_collision", "motions_in_collision",
             "obstacle_updates", "trajectories_published", "joint_states_refused")
 
 
@@ -68,6 +70,9 @@ class Health(Component):
         self._outcome = None        # (target PoseStamped, q or None, code), not drawn yet
         self._checker = None        # the markers' CollisionChecker (the markers' thread)
         self.last_target_lag = None     # receive -> publish of the last teleop target [s]
+        self.teleop_notes = {}          # what teleop reports on /diagnostics besides counts
+        self.publish_delay = None       # the commander's DelayWindow (stamp -> publish)
+        self.lead_source = None               # () -> the commander's lead [s]
 
     def configure(self) -> None:
         node = self._node
@@ -128,7 +133,22 @@ class Health(Component):
             stamp=self._clock.stamp(),
             hardware_id=s.diagnostics.hardware_id or (robot.name if robot else ""),
             robot=robot, window=window, stats=self.stats(), joint_state=(age, missing),
-            lag=self.last_target_lag, thresholds=thresholds, frames=self._frames.describe())
+            lag=self.last_target_lag, thresholds=thresholds, frames=self._frames.describe(),
+            teleop_notes=self._teleop_notes(s))
+
+    def _teleop_notes(self, s) -> dict:
+        """The lead in use, the measured delays and teleop's notes."""
+        lead = self.lead_source() if self.lead_source is not None else None
+        notes = {"replan lead in use [ms]": lead * 1e3 if lead is not None else math.nan,
+                 "replan lead min / max [ms]":
+                     f"{s.trajectory.replan_lead * 1e3:g} / "
+                     f"{max(s.trajectory.max_replan_lead, s.trajectory.replan_lead) * 1e3:g}",
+                 "stamp to publish median / p95 / max":
+                     self.publish_delay.summary() if self.publish_delay is not None else "n/a",
+                 "joint_states stamp to receipt median / p95 / max":
+                     self._joint_states.link_delay.summary()}
+        notes.update(self.teleop_notes)
+        return notes
 
     def publish_diagnostics(self) -> None:
         self._diagnostics_pub.publish(self.diagnostics_message())

@@ -16,6 +16,7 @@ from ..motion.trajectory import MotionState
 from .codes import INVALID_ROBOT_STATE, RequestError
 from .component import Component
 from .conversions import joint_state_size_error
+from .diagnostics import DelayWindow
 
 
 def start_state(robot: Robot, q: np.ndarray, tolerance: float) -> np.ndarray:
@@ -38,6 +39,7 @@ class JointStateCache:
         self.q = np.full(len(self.names), np.nan)
         self.dq = np.zeros(len(self.names))
         self.stamp = np.full(len(self.names), -np.inf)
+        self.header_ns = None          # header stamp [ns] of the last message (None: 0)
         self.lock = threading.Lock()
 
     def reset(self) -> None:
@@ -45,8 +47,9 @@ class JointStateCache:
         with self.lock:
             self.stamp[:] = -np.inf
 
-    def update(self, names, positions, now, velocities=()) -> int:
-        """Merge one message; the number of configured joints it carried, -1 if bad."""
+    def update(self, names, positions, now, velocities=(), header_ns=None) -> int:
+        """Merge one message (``header_ns``: its header stamp [ns], None for 0); the
+        number of configured joints it carried, -1 if bad."""
         if len(names) != len(positions):
             return -1
         with_velocity = len(velocities) == len(names)
@@ -60,6 +63,8 @@ class JointStateCache:
                     self.dq[i] = v if math.isfinite(v) else 0.0
                     self.stamp[i] = now
                     hit += 1
+            if hit:
+                self.header_ns = header_ns
         return hit
 
     def snapshot(self, now):
@@ -69,11 +74,18 @@ class JointStateCache:
 
     def snapshot_with_velocity(self, now):
         """(q, dq, age of the oldest joint [s], names never received)."""
+        q, dq, age, missing, _ = self.snapshot_with_stamp(now)
+        return q, dq, age, missing
+
+    def snapshot_with_stamp(self, now):
+        """(q, dq, age of the oldest joint [s], names never received, header stamp [ns]
+        of the last message or None), read together."""
         with self.lock:
             q, dq = self.q.copy(), self.dq.copy()
             oldest = float(np.min(self.stamp))
             missing = [self.names[i] for i in np.flatnonzero(~np.isfinite(self.stamp))]
-        return q, dq, (now - oldest if not missing else math.inf), missing
+            header = self.header_ns
+        return q, dq, (now - oldest if not missing else math.inf), missing, header
 
 
 class JointStateMonitor(Component):
@@ -90,6 +102,8 @@ class JointStateMonitor(Component):
         self.cache: JointStateCache | None = None
         self._last_message = None          # clock seconds of the last message
         self._stale = False
+        # header stamp -> receipt of joint_states [s], the last 2 s at 100 Hz
+        self.link_delay = DelayWindow(200)
 
     def configure(self) -> None:
         self._keep(self._node.create_subscription(
@@ -130,7 +144,12 @@ class JointStateMonitor(Component):
                                 throttle_duration_sec=5.0)
             return
         now = self._clock.seconds()
-        if cache.update(msg.name, msg.position, now, msg.velocity) < 0:
+        stamp = msg.header.stamp
+        header_ns = stamp.sec * 10**9 + stamp.nanosec if (stamp.sec or stamp.nanosec) \
+            else None
+        if header_ns is not None:
+            self.link_delay.add((self._clock.now_ns() - header_ns) * 1e-9)
+        if cache.update(msg.name, msg.position, now, msg.velocity, header_ns) < 0:
             self._counters.count("joint_states_refused")
             self.logger.warning(
                 f"joint_states message with {len(msg.name)} names and {len(msg.position)} "
@@ -161,9 +180,14 @@ class JointStateMonitor(Component):
     def measured_state(self, robot: Robot | None, seed_limit_tolerance: float) -> MotionState:
         """The measured state, fresh and within the limits (encoder noise just outside a
         limit clipped, as for a seed); RequestError INVALID_ROBOT_STATE otherwise."""
+        return self.measured_state_and_stamp(robot, seed_limit_tolerance)[0]
+
+    def measured_state_and_stamp(self, robot: Robot | None,
+                                 seed_limit_tolerance: float) -> tuple:
+        """(measured_state, the header stamp [ns] of the last joint_states, None for 0)."""
         if self.cache is None:
             raise RequestError(INVALID_ROBOT_STATE, "no robot model yet")
-        q, dq, age, missing = self.cache.snapshot_with_velocity(self._clock.seconds())
+        q, dq, age, missing, header = self.cache.snapshot_with_stamp(self._clock.seconds())
         if missing:
             raise RequestError(INVALID_ROBOT_STATE,
                                f"no joint state yet for {missing} on joint_states; "
@@ -180,4 +204,4 @@ class JointStateMonitor(Component):
                 raise RequestError(INVALID_ROBOT_STATE,
                                    "joint_states: " + str(exc).replace("seed ", "joint state ",
                                                                        1)) from None
-        return MotionState(q, dq, np.zeros_like(q))
+        return MotionState(q, dq, np.zeros_like(q)), header

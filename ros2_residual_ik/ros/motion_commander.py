@@ -8,11 +8,15 @@ from geometry_msgs.msg import PoseStamped
 from trajectory_msgs.msg import JointTrajectory
 
 from ..ik.solver import Solver
-from ..motion.planning import CommandTimeline, first_collision, plan_motion
+from ..motion.planning import CommandTimeline, PlanningSettings, first_collision, plan_motion
 from ..motion.trajectory import MotionState
+from ..oracle import pose_errors
 from .codes import INVALID_MOTION_PLAN, RequestError
 from .component import Component
 from .conversions import joint_trajectory
+from .diagnostics import DelayWindow
+
+CONTROLLER_TICK = 0.002   # [s] a controller period (500 Hz) the lead adds to the delays
 
 
 class MotionCommander(Component):
@@ -28,6 +32,8 @@ class MotionCommander(Component):
         self._counters = counters
         self.timeline = CommandTimeline()
         self._checker = None      # the motion check's CollisionChecker (under the lock)
+        self.publish_delay = DelayWindow()   # a message's stamp -> its publish [s]
+        self.last_lead = None                # [s] the lead of the last takeover
 
     def configure(self) -> None:
         self._publisher = self._keep(
@@ -40,46 +46,104 @@ class MotionCommander(Component):
     def now(self) -> int:
         return self._clock.now_ns()
 
+    def lead(self) -> float:
+        """The replan lead [s]: trajectory.replan_lead, or with trajectory.max_replan_lead
+        above it, the p95 of this node's stamp-to-publish delay plus the largest of the
+        joint_states' recent stamp-to-receipt delays (the link, taken as the same both
+        ways: a message must not arrive after its takeover) plus a controller tick,
+        between the two."""
+        s = self._settings().trajectory
+        if s.max_replan_lead <= s.replan_lead:
+            return s.replan_lead
+        own = self.publish_delay.percentile(95) or 0.0
+        link = self._joint_states.link_delay.percentile(100) or 0.0
+        return float(np.clip(own + link + CONTROLLER_TICK, s.replan_lead, s.max_replan_lead))
+
     def takeover(self, now: int) -> int:
         """When a motion planned ``now`` takes over from the running one [ns]."""
-        return now + int(round(self._settings().trajectory.replan_lead * 1e9))
+        lead = self.lead()
+        self.last_lead = lead
+        return now + int(round(lead * 1e9))
 
     def measured_state(self) -> MotionState:
+        return self.measured_state_and_stamp()[0]
+
+    def measured_state_and_stamp(self) -> tuple:
+        """(measured state, header stamp [ns] of the last joint_states or None)."""
         solver = self._slot.solver
-        return self._joint_states.measured_state(
+        return self._joint_states.measured_state_and_stamp(
             solver.robot if solver is not None else None,
             solver.settings.seed_limit_tolerance if solver is not None else 0.0)
 
     def reference_state(self, now: int, takeover: int,
                         seed: np.ndarray | None = None) -> MotionState:
         """Where the controller's command will be at ``takeover``: on the running
-        trajectory, else at the end of the last one while joint_states agree with it,
-        else the measured state (with its velocities when joint_states carry them), else
-        a request's ``seed`` at rest."""
+        trajectory; else at the end of the last one while joint_states agree with it
+        (compared with the command at their header stamp, so joint_states that a slow
+        link delivers late still agree with a motion that has since ended); else the
+        measured position at rest, as the message holds it until ``takeover``; else a
+        request's ``seed`` at rest."""
         timeline = self.timeline
         if timeline.running(now):
             return timeline.state_at(takeover)
         try:
-            measured = self.measured_state()
+            measured, stamp = self.measured_state_and_stamp()
         except RequestError:
             if seed is None:
                 raise
             return MotionState.at_rest(seed)
         end = timeline.state_at(takeover)
-        if end is not None and np.max(np.abs(end.position - measured.position)) \
-                <= self._settings().trajectory.state_tolerance:
+        if end is not None and self._agrees(measured.position, stamp, now):
             return end
-        return measured
+        return MotionState.at_rest(measured.position)
 
-    def move(self, solver: Solver, target: np.ndarray, goal: np.ndarray, now: int,
+    def _agrees(self, measured: np.ndarray, stamp: int | None, now: int) -> bool:
+        """joint_states ``measured`` (header ``stamp`` [ns]) agree with the command that
+        was sent (trajectory.state_tolerance): with its end, or with its state at their
+        stamp when that tells the command was followed: taken while it ran, where it had
+        already left its start (a state from before, or one still at the start, tells
+        nothing of where it went)."""
+        timeline = self.timeline
+        tolerance = self._settings().trajectory.state_tolerance
+
+        def near(a, b):
+            return bool(np.max(np.abs(a - b)) <= tolerance)
+        if near(timeline.state_at(now).position, measured):
+            return True
+        if stamp is None or not timeline.start <= stamp <= now:
+            return False
+        then = timeline.state_at(stamp).position
+        return near(then, measured) and not near(then, timeline.trajectory.positions[0])
+
+    def ends_on(self, robot, target: np.ndarray, tolerance: float, now: int) -> bool:
+        """The command already ends, at rest, on the 4x4 ``target`` (its tip within
+        ``tolerance`` in position [m] and orientation [rad]): the last motion sent ends
+        there and is still running, or has ended with joint_states agreeing with its end
+        (``trajectory.state_tolerance``). Call under the solve lock."""
+        timeline = self.timeline
+        if timeline.trajectory is None:
+            return False
+        end = timeline.trajectory.positions[-1]
+        dp, dr = pose_errors(target, robot.fk(end))
+        if dp > tolerance or dr > tolerance:
+            return False
+        if timeline.running(now):
+            return True
+        measured, stamp = self.measured_state_and_stamp()
+        return self._agrees(measured.position, stamp, now)
+
+    def move(self, solver: Solver, target: np.ndarray, goal: np.ndarray | None, now: int,
              takeover: int, reference: MotionState, request_pose: PoseStamped,
-             frame_pose: np.ndarray, bound: float | None = None, **options) -> tuple:
-        """Plan from ``reference`` to ``goal`` and send it: the running trajectory until
-        ``takeover``, then the new motion, stamped ``now``, once the guard has passed it
-        against ``request_pose`` (within ``bound`` for an approximate teleop goal, else
-        the solver's tolerance). Call under the solve lock. (plan, message)"""
-        plan = plan_motion(solver, reference, target, self._settings().trajectory,
-                           goal=goal, **options)
+             frame_pose: np.ndarray, bound: float | None = None,
+             planning: PlanningSettings | None = None, **options) -> tuple:
+        """Plan from ``reference`` to ``goal`` (with ``planning``, default the node's
+        trajectory settings) and send it: the running trajectory until ``takeover``,
+        then the new motion, stamped ``now``, once the collision check (with geometry)
+        and the guard have passed it against ``request_pose`` (within ``bound`` for an
+        approximate teleop goal, else the solver's tolerance). Call under the solve
+        lock. (plan, message)"""
+        plan = plan_motion(solver, reference, target,
+                           planning or self._settings().trajectory, goal=goal, **options)
         if solver.with_options(**options).settings.avoid_collisions:
             self._check_collisions(solver.robot, plan.trajectory)
         traj = self.timeline.prefix(now, takeover, reference).then(plan.trajectory)
@@ -87,6 +151,7 @@ class MotionCommander(Component):
                            request_pose, plan.goal, frame_pose, traj, bound)
         msg = joint_trajectory(solver.robot.joint_names, traj, now)
         self._publisher.publish(msg)
+        self.publish_delay.add((self.now() - now) * 1e-9)
         self.timeline.sent(now, traj)
         self._counters.count("trajectories_published")
         return plan, msg

@@ -89,6 +89,8 @@ class ResidualIKNode(Node):
                                          self.joint_states, self.guard, self.counters)
         self.health = Health(self, self.clock, settings, self.counters, self.slot,
                              self.joint_states, self.frames, state_group)
+        self.health.publish_delay = self.commander.publish_delay
+        self.health.lead_source = self.commander.lead
         # the service callback only files a request; the workers solve and answer it
         self.service = SolveService(self, self.clock, settings, self.slot, self.frames,
                                     self.commander, self.guard, self.health,

@@ -176,6 +176,11 @@ _TRAJECTORY_TEXT = {
                "every sample_period", points),
     "replan_lead": ("a new motion takes over this long [s] after it is planned; cover the "
                     "transport and one controller tick", positive),
+    "max_replan_lead": ("above replan_lead: the lead grows to cover the delays measured "
+                        "(p95 of stamp to publish plus the largest recent joint_states "
+                        "stamp to receipt) plus a controller tick, up to this [s]; 0: a "
+                        "fixed lead",
+                        non_negative),
     "state_tolerance": ("plan from the end of the last motion while joint_states are this "
                         "close to it [rad or m], else from joint_states", positive),
     "cartesian": ("true: move the tip along a straight line (lerp + slerp)", boolean),

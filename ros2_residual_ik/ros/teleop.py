@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -14,6 +15,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from ..errors import IKError
 from ..ik.solver import Status
+from ..motion.planning import PlanningError
+from ..motion.trajectory import pose_distance
 from .codes import (
     FAILURE,
     GOAL_IN_COLLISION,
@@ -122,8 +125,12 @@ class TeleopFollower(Component):
 
     def follow(self, msg: PoseStamped, received: float) -> tuple:
         """Move to a teleop target from the commanded state, blending into the running
-        motion. A target without a solution keeps the last reachable goal; a solution on
-        another branch (a jump above trajectory.max_joint_jump) is refused.
+        motion. A target the command already ends on (held) publishes nothing. A target
+        without a solution keeps the last reachable goal. A solution that moves a joint
+        more than trajectory.max_joint_jump: for a nearby target (within one Cartesian
+        step) the nearest solution is tried and, if it jumps too, the target is refused
+        as another branch; a far target is reached along the straight tip line, refused
+        only where that line fails (said where and why).
         (joints reached or tried, SolveIK code of the outcome)"""
         solver = self._slot.solver
         if solver is None:
@@ -135,6 +142,9 @@ class TeleopFollower(Component):
         with self._slot.lock:
             now = commander.now()
             commander.measured_state()   # stale joint_states stop teleop, even mid-motion
+            if commander.ends_on(robot, T, solver.settings.tolerance, now):
+                self._counters.count("targets_held")
+                return commander.timeline.trajectory.positions[-1].tolist(), SUCCESS
             takeover = commander.takeover(now)
             reference = commander.reference_state(now, takeover)
             result = solver.solve(T, robot.wrap(reference.position))
@@ -148,21 +158,61 @@ class TeleopFollower(Component):
                 self.logger.warning(f"target_pose unreachable ({result.message}); keeping "
                                     "the last reachable goal", throttle_duration_sec=1.0)
                 return result.q.tolist(), NO_IK_SOLUTION
-            jump = np.abs(robot.joint_distance(reference.position, result.q))
-            j = int(np.argmax(jump))
-            max_jump = settings.trajectory.max_joint_jump
-            if jump[j] > max_jump:
-                self._counters.count("targets_branch_jump")
-                self.logger.warning(
-                    f"target_pose refused: its solution moves {robot.joint_names[j]} by "
-                    f"{jump[j]:.3g} (trajectory.max_joint_jump {max_jump:g}); another "
-                    "branch", throttle_duration_sec=1.0)
-                return result.q.tolist(), PLANNING_FAILED
+            planning = settings.trajectory
+            if self._jump(robot, reference.position, result.q)[1] > planning.max_joint_jump:
+                dp, dr = pose_distance(robot.fk(reference.position), T)
+                if dp > planning.cartesian_step or dr > planning.cartesian_angle_step:
+                    return self._reach_far(solver, T, now, takeover, reference, msg,
+                                           frame_pose, received)
+                nearest = solver.solve(T, robot.wrap(reference.position), restarts=False,
+                                       mode="distance")
+                if nearest.success:
+                    result = nearest
+                j, jump = self._jump(robot, reference.position, result.q)
+                if jump > planning.max_joint_jump:
+                    self._counters.count("targets_branch_jump")
+                    self.logger.warning(
+                        f"target_pose refused: its solution moves {robot.joint_names[j]} by "
+                        f"{jump:.3g} (trajectory.max_joint_jump {planning.max_joint_jump:g}) "
+                        "for a target this close; another branch", throttle_duration_sec=1.0)
+                    return result.q.tolist(), PLANNING_FAILED
             bound = None if result.success else settings.teleop.approximate_max_error
             plan, _ = commander.move(solver, T, result.q, now, takeover, reference, msg,
                                      frame_pose, bound)
         self._health.last_target_lag = time.monotonic() - received
         self._counters.count("targets_solved")
+        return plan.goal.tolist(), SUCCESS
+
+    @staticmethod
+    def _jump(robot, start, q) -> tuple:
+        """(joint, its distance) of the joint that ``q`` moves farthest from ``start``."""
+        jump = np.abs(robot.joint_distance(start, q))
+        j = int(np.argmax(jump))
+        return j, float(jump[j])
+
+    def _reach_far(self, solver, T, now, takeover, reference, msg, frame_pose,
+                   received) -> tuple:
+        """A far target along the straight tip line (a jerk-limited stop if the command
+        moves, then the line, warm-started waypoint to waypoint, at the teleop limits;
+        the collision check and the guard as every motion). Where the line fails (no
+        solution, a branch jump, a limit) it is refused, said where and why in the log
+        and on /diagnostics. Call under the solve lock."""
+        planning = replace(self._settings().trajectory, cartesian=True)
+        try:
+            plan, _ = self._commander.move(solver, T, None, now, takeover, reference, msg,
+                                           frame_pose, planning=planning)
+        except (PlanningError, RequestError) as exc:
+            self._counters.count("targets_far_refused")
+            why = f"far target_pose refused: {exc}"
+            self._health.teleop_notes["last far target refused"] = why
+            self.logger.warning(why, throttle_duration_sec=1.0)
+            code = exc.code if isinstance(exc, RequestError) else PLANNING_FAILED
+            raise RequestError(code, why) from None
+        self._counters.count("targets_far")
+        self._counters.count("targets_solved")
+        self._health.last_target_lag = time.monotonic() - received
+        self._health.teleop_notes["last far target"] = (
+            f"along a straight line, {plan.trajectory.duration:.3f} s")
         return plan.goal.tolist(), SUCCESS
 
     def _approximate(self, result) -> bool:
