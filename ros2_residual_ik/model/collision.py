@@ -610,6 +610,8 @@ class CollisionChecker:
         self._sync()
 
     def _sync(self):
+        if self.model.world.version == self._version:   # an int read: no lock needed
+            return
         version, items = self.model.world.snapshot()
         if version == self._version and self._geometry is not None:
             return
