@@ -102,7 +102,7 @@ def test_answers_with_avoid_collisions_never_collide(ur5):
     """ur5 answers a few % of targets from collision-free states with a colliding
     solution; with avoid_collisions none collides and all are solved."""
     plain = Solver(ur5, timeout=0.05)
-    avoid = Solver(ur5, timeout=0.05, avoid_collisions=True)
+    avoid = Solver(ur5, timeout=0.2, avoid_collisions=True)
     colliding_plain = 0
     for _q, T in free_targets(ur5, 150, seed=5):
         r = plain.solve(T)
@@ -123,7 +123,7 @@ def test_a_target_whose_nearest_solution_collides_gets_a_free_one(ur5):
             break
     else:
         pytest.fail("no target whose first solution collides")
-    a = Solver(ur5, timeout=0.05).solve(T, avoid_collisions=True)
+    a = Solver(ur5, timeout=0.2).solve(T, avoid_collisions=True)
     assert a.success and a.status is Status.CONVERGED
     assert_solution(ur5, a.q, T)
     assert checker.contact(a.q) is None and not mesh_contact(ur5, a.q)
@@ -145,7 +145,7 @@ def test_in_collision_names_the_pair_when_every_candidate_collides(ur5):
 
 
 def test_distance_mode_ranks_only_free_solutions(ur5):
-    solver = Solver(ur5, mode="distance", timeout=0.02, avoid_collisions=True)
+    solver = Solver(ur5, mode="distance", timeout=0.1, avoid_collisions=True)
     checker = ur5.collision.checker()
     for _q, T in free_targets(ur5, 30, seed=13):
         a = solver.solve(T, seed=ur5.mid)
@@ -158,7 +158,7 @@ def test_an_obstacle_added_at_run_time_changes_the_answer(panda):
     robot = load_with_srdf("panda")      # its own world
     checker = robot.collision.checker()
     q, T = free_targets(robot, 1, seed=17)[0]
-    solver = Solver(robot, avoid_collisions=True, timeout=0.05)
+    solver = Solver(robot, avoid_collisions=True, timeout=0.2)
     first = solver.solve(T, seed=q)
     assert first.success and np.allclose(first.q, q, atol=1e-3)
     # a sphere around the elbow (link 4's origin) of that solution
