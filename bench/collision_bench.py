@@ -316,7 +316,36 @@ class Spinner:
         self.proc.wait()
 
 
-def run_arm(name, n, kinds, seed, obstacles, busy):
+def check_motions(robot, mesh, hull, solver, qs, count, seed):
+    """The node's motion check (planning.first_collision) on ``count`` joint motions
+    between free states (Ruckig-timed, from rest to rest, as the node plans them): how
+    many it refuses, its cost, and, for the ones it passes, the states at every 1 ms that
+    the independent mesh check finds in collision (the target: 0)."""
+    from ros2_residual_ik.motion.planning import PlanningSettings, first_collision, plan_motion
+    rng = _rng(seed, robot.name, 404)
+    settings = PlanningSettings()
+    passed = refused = hits = states = 0
+    costs = []
+    for _ in range(count):
+        i, j = rng.choice(len(qs), 2, replace=False)
+        plan = plan_motion(solver, qs[i], robot.fk(qs[j]), settings, goal=qs[j])
+        t0 = time.perf_counter()
+        found = first_collision(plan.trajectory, hull)
+        costs.append(time.perf_counter() - t0)
+        if found is not None:
+            refused += 1
+            continue
+        passed += 1
+        for t in np.arange(0.0, plan.trajectory.duration + 1e-12, 0.001):
+            states += 1
+            hits += mesh.contact(plan.trajectory.at(float(t)).position) is not None
+    return {"motions": count, "passed": passed, "refused": refused,
+            "states_checked_at_1ms": states, "passed_but_colliding_states": hits,
+            "check_ms": {"median": 1e3 * float(np.median(costs)),
+                         "p99": 1e3 * float(np.percentile(costs, 99))}}
+
+
+def run_arm(name, n, kinds, seed, obstacles, busy, motions=0):
     arm = ARMS_BY_NAME[name]
     robot = load_with_srdf(name)
     robot.name = name
@@ -352,6 +381,13 @@ def run_arm(name, n, kinds, seed, obstacles, busy):
                 s.solve(robot.fk(robot.random_q(wrng)), seed=robot.mid)
         entry["solves"] = solve_all(robot, mesh, hull, solvers, targets, qs, kinds, seed,
                                     label)
+        if motions:
+            entry["motions"] = check_motions(robot, mesh, hull, solvers["on"], qs, motions,
+                                             seed)
+            m = entry["motions"]
+            log(f"{name} {label}: {m['motions']} motions, {m['refused']} refused, "
+                f"{m['passed_but_colliding_states']} colliding states at 1 ms in the "
+                f"{m['passed']} passed")
         if busy:
             with Spinner():
                 log(f"{name} {label}: busy (one core spun), load {load_average()}")
@@ -413,6 +449,18 @@ def markdown(report):
             top = sorted(pairs.items(), key=lambda kv: -kv[1])[:4]
             lines.append(f"- {arm} {label}: " + ("; ".join(f"{p} ({c})" for p, c in top)
                                                   or "none"))
+    motion_rows = [(arm, label, e["motions"]) for arm, res in report["arms"].items()
+                   for label, e in res["scenarios"].items() if "motions" in e]
+    if motion_rows:
+        lines += ["", "Published motions (the node's motion check, then the meshes at "
+                  "1 ms):", "",
+                  "| arm | scenario | motions | refused | passed | states checked at 1 ms "
+                  "| passed but colliding | check ms median / p99 |", "|---" * 8 + "|"]
+        for arm, label, m in motion_rows:
+            lines.append(f"| {arm} | {label} | {m['motions']} | {m['refused']} | "
+                         f"{m['passed']} | {m['states_checked_at_1ms']} | "
+                         f"{m['passed_but_colliding_states']} | "
+                         f"{m['check_ms']['median']:.2f} / {m['check_ms']['p99']:.2f} |")
     lines += ["", "Targets (issue 18):", ""] + [f"- {t}" for t in targets(report)]
     return "\n".join(lines) + "\n"
 
@@ -468,6 +516,9 @@ def main(argv=None):
     parser.add_argument("--busy", action="store_true",
                         help="repeat the avoid_collisions solves with one core spun")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="RNG seed")
+    parser.add_argument("--motions", type=int, default=200,
+                        help="joint motions between free states through the node's "
+                             "motion check, each passed one checked on the meshes at 1 ms")
     parser.add_argument("--out", default=RESULTS, help="directory of the results")
     args = parser.parse_args(argv)
     arms = [a for a in args.arms.split(",") if a]
@@ -484,7 +535,8 @@ def main(argv=None):
     report["busy"] = args.busy
     report["arms"] = {}
     for a in arms:
-        report["arms"][a] = run_arm(a, args.n, kinds, args.seed, args.obstacles, args.busy)
+        report["arms"][a] = run_arm(a, args.n, kinds, args.seed, args.obstacles, args.busy,
+                                    args.motions)
     report["load_end"] = load_average()
     text = markdown(report)
     os.makedirs(args.out, exist_ok=True)

@@ -380,3 +380,39 @@ def test_a_robot_file_disables_pairs_and_names_bodies_on_one_link_frame():
     with pytest.raises(ConfigError, match="no link frame 'j9'"):
         assert robot_from_parameters(_dh_params(**{
             "collision.capsules.j9.x": [0] * 6 + [1]})).collision is None
+
+
+def test_the_motion_check_finds_what_dense_sampling_finds():
+    """planning.first_collision (conservative advancement) against states every 1 ms:
+    every motion that collides somewhere is refused, at an instant in collision, no later
+    than 2 ms after the first colliding sample."""
+    from ros2_residual_ik.motion.planning import PlanningSettings, first_collision, plan_motion
+    robot = load_with_srdf("ur5")
+    T = np.eye(4)
+    T[:3, 3] = [0.4, 0.2, 0.3]
+    robot.collision.world.add(collision.obstacle("b", collision.Box((0.2, 0.2, 0.2)), T))
+    checker = robot.collision.checker()
+    solver = Solver(robot)
+    qs = [q for q, _ in free_targets(robot, 40, seed=23)]
+    refused = 0
+    for a, b in zip(qs[::2], qs[1::2], strict=True):
+        traj = plan_motion(solver, a, robot.fk(b), PlanningSettings(), goal=b).trajectory
+        hit = first_collision(traj, checker)
+        dense = [t for t in np.arange(0.0, traj.duration, 0.001)
+                 if checker.contact(traj.at(float(t)).position) is not None]
+        if dense:
+            assert hit is not None, "a colliding motion passed"
+            assert hit[0] <= dense[0] + 0.002
+        if hit is not None:
+            refused += 1
+            assert checker.clearances(traj.at(hit[0]).position)[0].min() <= 0.0
+    assert 0 < refused < 20
+
+
+def test_positions_at_is_at_for_many_times():
+    from ros2_residual_ik.motion.trajectory import MotionLimits, MotionState, joint_motion
+    traj = joint_motion(MotionState.at_rest(np.zeros(3)), np.array([1.0, -0.5, 2.0]),
+                        MotionLimits.of(3, np.ones(3), 2 * np.ones(3), 20 * np.ones(3)))
+    times = np.linspace(-0.1, traj.duration + 0.1, 1001)
+    expected = np.array([traj.at(float(t)).position for t in times])
+    assert np.abs(traj.positions_at(times) - expected).max() < 1e-12

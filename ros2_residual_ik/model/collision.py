@@ -272,6 +272,13 @@ class CollisionModel:
         self.world = World()
         self.fixed = np.array([g.parentJoint == 0 for g in geometry.geometryObjects])
         self.reach = self._reach(robot)
+        # per geometry, the chain joints that move it (its joint and the joint's
+        # ancestors): two bodies move relative to each other only by the joints that
+        # move one and not the other
+        ids = [model.getJointId(name) if model.existJointName(name) else i + 1
+               for i, name in enumerate(robot.joint_names)]
+        self.moved_by = np.array([self._ancestors(g.parentJoint, ids)
+                                  for g in geometry.geometryObjects], dtype=bool)
         from . import kinematics
         self._factor = np.where(robot.types == kinematics.PRISMATIC, 1.0, self.reach)
 
@@ -310,6 +317,13 @@ class CollisionModel:
         qp[at_two] = np.cos(v[two])     # continuous joints: (cos, sin)
         qp[at_two + 1] = np.sin(v[two])
         return qp
+
+    def _ancestors(self, joint: int, ids) -> list[bool]:
+        chain = set()
+        while joint != 0:
+            chain.add(joint)
+            joint = self.model.parents[joint]
+        return [j in chain for j in ids]
 
     def _reach(self, robot):
         """Per chain joint, how far a point moved by it can be from its axis (revolute),
@@ -636,6 +650,13 @@ class CollisionChecker:
         if m.padding > 0:
             for request in gdata.collisionRequests:
                 request.security_margin = m.padding
+        # per pair, how far its two bodies may approach per unit of |dq_i| (motion checks)
+        moved = np.vstack([m.moved_by, np.zeros((geometry.ngeoms - len(m.links), m.n),
+                                                 dtype=bool)])
+        firsts = np.array([p.first for p in geometry.collisionPairs], dtype=np.int64)
+        seconds = np.array([p.second for p in geometry.collisionPairs], dtype=np.int64)
+        self.pair_rates = (moved[firsts] ^ moved[seconds]) * m._factor \
+            if len(firsts) else np.zeros((0, m.n))
         # a broadphase (bounding boxes, padding included) culls the pairs far apart
         self._manager = pin.BroadPhaseManager_NaiveCollisionManager(m.model, geometry,
                                                                     gdata)
@@ -657,6 +678,19 @@ class CollisionChecker:
                 p = self._geometry.collisionPairs[k]
                 return Contact(self._names[p.first], self._names[p.second])
         return Contact("?", "?")    # not reached: computeCollisions found one
+
+    def clearances(self, q) -> tuple[np.ndarray, Contact]:
+        """(per checked pair, its distance [m] at ``q`` minus the padding; the pair of the
+        smallest): <= 0 is a collision. On convex hulls, so lower bounds of the meshes'
+        distances. ``pair_rates`` (pairs x joints) bound how fast each pair approaches."""
+        self._sync()
+        pin, m = self._pin, self.model
+        k = pin.computeDistances(m.model, self._data, self._geometry, self._gdata,
+                                 m.configuration(q))
+        d = np.fromiter((r.min_distance for r in self._gdata.distanceResults), float,
+                        len(self._geometry.collisionPairs)) - m.padding
+        p = self._geometry.collisionPairs[k]
+        return d, Contact(self._names[p.first], self._names[p.second])
 
     def in_collision(self, q) -> bool:
         return self.contact(q) is not None

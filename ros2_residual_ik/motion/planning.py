@@ -178,11 +178,38 @@ class CommandTimeline:
         self.start, self.trajectory = int(start), trajectory
 
 
-# Motions are checked at states this far apart in time, and between two of them at
-# joint-linear states no farther apart than the collision model's motion_step (a point of
-# the arm moves at most that far); over 5 ms a path leaves the straight joint line by at
-# most a_max x (5 ms)^2 / 8, 0.05 mrad at 15 rad/s^2.
+# Motions are checked by conservative advancement: at a checked state each pair of bodies
+# has its clearance d_p, and the next state checked is where one pair may have closed its
+# clearance: its two bodies approach at most by sum |dq_i| x reach_i over the joints that
+# move one and not the other (CollisionChecker.pair_rates), and every step moves at least
+# the collision model's motion_step. The path is taken joint-linear between states 5 ms
+# apart; over 5 ms it leaves that line by at most a_max x (5 ms)^2 / 8, 0.05 mrad at
+# 15 rad/s^2.
 COLLISION_CHECK_PERIOD = 0.005
+
+
+def _reach_point(cumulative, k, u, limit):
+    """The first path point (segment, fraction) at or after (k, u) where a column of
+    ``cumulative`` (states x columns, non-decreasing) reaches its ``limit``; None if none
+    does."""
+    j = None
+    width = 16
+    while j is None and k + 1 < len(cumulative):
+        over = np.any(cumulative[k + 1:k + 1 + width] >= limit, axis=1)
+        if np.any(over):
+            j = k + int(np.argmax(over))      # on segment (j, j + 1)
+        elif k + 1 + width >= len(cumulative):
+            return None
+        else:
+            k, u, width = k + width, 0.0, 4 * width
+    if j is None:
+        return None
+    lo = cumulative[j] + (u * (cumulative[j + 1] - cumulative[j]) if j == k else 0.0)
+    span = cumulative[j + 1] - cumulative[j]
+    start = u if j == k else 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where((span > 0) & (cumulative[j + 1] >= limit), (limit - lo) / span, np.inf)
+    return j, min(start + max(float(np.min(f)), 0.0), 1.0)
 
 
 def first_collision(trajectory: Trajectory, checker, start: float = 0.0,
@@ -193,19 +220,36 @@ def first_collision(trajectory: Trajectory, checker, start: float = 0.0,
         np.arange(start, trajectory.duration, period), [trajectory.duration],
         trajectory.times[trajectory.times > start]]))
     model = checker.model
-    prev_t, prev_q = None, None
-    for t in times:
-        q = trajectory.at(float(t)).position
-        if prev_q is None:
-            contact = checker.contact(q)
-            if contact is not None:
-                return float(t), contact
+    states = trajectory.positions_at(times)
+    checker.clearances(states[0])               # brings the checker's pairs up to date
+    rates = checker.pair_rates                  # (pairs, joints)
+    moves = np.abs(np.diff(states, axis=0))     # (segments, joints)
+    # per pair, how much it may have approached from the start to each state
+    closing = np.vstack([np.zeros((1, len(rates))), np.cumsum(moves @ rates.T, axis=0)])
+    # the path in a bound of any point's motion, for the smallest step
+    length = np.concatenate([[0.0], np.cumsum(moves @ model._factor)])[:, None]
+    last = len(states) - 1
+    k, u = 0, 0.0          # the state checked: on segment k, fraction u of it
+    while True:
+        if u > 0.0:
+            q = states[k] + u * (states[k + 1] - states[k])
+            t = float(times[k] + u * (times[k + 1] - times[k]))
         else:
-            steps = model.motion_samples(prev_q, q)
-            for k in range(1, steps + 1):
-                s = k / steps
-                contact = checker.contact(prev_q + s * (q - prev_q))
-                if contact is not None:
-                    return float(prev_t + s * (t - prev_t)), contact
-        prev_t, prev_q = float(t), q
-    return None
+            q, t = states[k], float(times[k])
+        d, contact = checker.clearances(q)
+        if np.any(d <= 0.0):
+            return t, contact
+        if k >= last:
+            return None
+        here = closing[k] + u * (closing[k + 1] - closing[k])
+        # safe up to where a pair may have closed its clearance; at least motion_step on
+        by_pairs = _reach_point(closing, k, u, here + d)
+        by_step = _reach_point(length, k, u,
+                               length[k] + u * (length[k + 1] - length[k])
+                               + model.motion_step)
+        nxt = [p for p in (by_pairs, by_step) if p is not None]
+        if len(nxt) < 2:
+            k, u = last, 0.0      # one of them never reaches: the end is the next state
+            continue
+        j, f = max(nxt)
+        k, u = (j + 1, 0.0) if f >= 1.0 else (j, f)

@@ -137,6 +137,29 @@ class Trajectory:
                           self.accelerations[k + 1], t - times[k])
         return MotionState(p, v, a)
 
+    def positions_at(self, times) -> np.ndarray:
+        """``at(t).position`` for every t of ``times`` (m,), in one vectorised pass: (m, n)."""
+        t = np.asarray(times, dtype=float)
+        T = self.times
+        if len(T) == 1:
+            return np.repeat(self.positions[:1], len(t), axis=0)
+        k = np.clip(np.searchsorted(T, t, side="right") - 1, 0, len(T) - 2)
+        h = (T[k + 1] - T[k])[:, None]
+        tau = np.clip(t - T[k], 0.0, None)[:, None]
+        tau = np.minimum(tau, h)
+        p0, v0, a0 = self.positions[k], self.velocities[k], self.accelerations[k]
+        hs = np.where(h < TINY_SEGMENT, 1.0, h)        # tiny segments: constant jerk below
+        p, _, _ = quintic(hs, p0, v0, a0, self.positions[k + 1], self.velocities[k + 1],
+                          self.accelerations[k + 1], tau)
+        tiny = (h < TINY_SEGMENT)[:, 0]
+        if np.any(tiny):
+            jerk = (self.accelerations[k + 1] - a0) / np.where(h > 0, h, 1.0)
+            cubic = p0 + tau * (v0 + tau * (a0 / 2 + tau * jerk / 6))
+            p[tiny] = cubic[tiny]
+        p[t <= T[0]] = self.positions[0]
+        p[t >= T[-1]] = self.positions[-1]
+        return p
+
     def window(self, t0: float, t1: float) -> Trajectory:
         """The part from ``t0`` to ``t1`` (the knots inside, exact states at both ends),
         with time starting at 0."""
