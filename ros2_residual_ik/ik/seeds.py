@@ -161,11 +161,12 @@ _TABLES_LOCK = threading.Lock()
 
 def seed_table(robot) -> SeedTable:
     """The restart seeds of ``robot`` (a SeedTable of the default size), built on its first
-    use (a few milliseconds) and kept while the robot lives: it depends only on the chain
-    and the limits, which a Robot does not change. Built once, also when solver threads
-    ask at the same time."""
+    use (a few milliseconds) and kept while the robot lives and its attributes are not
+    reassigned (``Robot.version``): it depends only on the chain and the limits. Built
+    once, also when solver threads ask at the same time."""
+    version = getattr(robot, "version", 0)
     with _TABLES_LOCK:
-        table = _TABLES.get(robot)
-        if table is None:
-            table = _TABLES[robot] = SeedTable(robot)
-    return table
+        kept = _TABLES.get(robot)
+        if kept is None or kept[0] != version:
+            kept = _TABLES[robot] = (version, SeedTable(robot))
+    return kept[1]

@@ -1,6 +1,8 @@
 """``solve``: the complete generalized inverse kinematics of Section IV-D, with what users
 need beyond the paper (timeout, random restarts, solve modes, position-only IK, weights)."""
+import copy
 import enum
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -589,19 +591,101 @@ def solve(robot: Robot, target, seed=None, tolerance: float | None = None,
 
     ``seed`` defaults to the middle of the limits. ``tolerance`` bounds the position [m]
     and orientation [rad] errors; ``timeout`` is the wall-clock budget [s]. Other options
-    are the fields of ``Settings``. For many solves with the same options, hold a
-    ``Solver``: it validates and prepares once.
+    are the fields of ``Settings``. The prepared Solver is kept (``_one_call_solver``), so
+    a repeated call costs what ``Solver.solve`` costs.
     """
+    key = (type(tolerance), tolerance, type(timeout), timeout)
+    if not options and _kernels_loaded:
+        # the kept Solver's own solve, inlined: this path is what a repeated call costs
+        entry = _ONE_CALL.__dict__.get(id(robot))
+        try:
+            solver = entry[3].get(key) if entry is not None and entry[0] is robot \
+                and entry[1] == robot.version and entry[2] == robot.solver_settings \
+                else None
+        except (TypeError, ValueError):   # a solver: map whose values do not compare
+            solver = None
+        if solver is not None:
+            t0 = time.perf_counter()
+            if solver._speed_args is not None:
+                return solver._solve_speed_mode(target, seed, t0)
+            return solver._solve(target, seed, t0)
     if tolerance is not None:
         options["tolerance"] = tolerance
     if timeout is not None:
         options["timeout"] = timeout
-    return Solver(robot, **options).solve(target, seed)
+    return _one_call_solver(robot, options, key).solve(target, seed)
 
 
 def warmup(robot: Robot, **options: Any) -> None:
     """Compile (or load from numba's cache) the kernels for ``robot`` with ``options``."""
-    Solver(robot, **options).warmup()
+    _one_call_solver(robot, options).warmup()
+
+
+# solve()'s prepared Solvers, per thread (a Solver's Python loop has scratch arrays, so a
+# thread does not share it), per robot (kept while the robot is unchanged: its version and
+# its solver: map), per frozen option set. Per thread: at most _ONE_CALL_ROBOTS robots,
+# _ONE_CALL_OPTIONS option sets each; the oldest goes first.
+_ONE_CALL = threading.local()
+_ONE_CALL_ROBOTS = 8
+_ONE_CALL_OPTIONS = 16
+_PLAIN = (int, float, str, bool, np.number, np.bool_, type(None))
+
+
+def _frozen(value):
+    """A hashable key of an option value that tells apart what validation tells apart (the
+    type goes in: True == 1 but max_restarts=True is refused); TypeError for a value that
+    is not kept (arrays, sets, unhashable callables)."""
+    if isinstance(value, _PLAIN):
+        return type(value), value
+    if type(value) in (tuple, list):
+        return type(value), tuple(_frozen(v) for v in value)
+    if type(value) is dict:
+        return dict, tuple(sorted((_frozen(k), _frozen(v)) for k, v in value.items()))
+    if callable(value):
+        return type(value), value, hash(value)
+    raise TypeError(f"not kept: {type(value).__name__}")
+
+
+def _current(entry, robot) -> bool:
+    """Whether a kept entry (robot, version, solver: map, Solvers) is for ``robot`` as it is
+    now. The entry holds the robot, so no other object can have its id meanwhile."""
+    try:
+        return entry[0] is robot and entry[1] == robot.version \
+            and bool(entry[2] == robot.solver_settings)
+    except (TypeError, ValueError):   # values that do not compare (arrays): rebuild
+        return False
+
+
+def _one_call_solver(robot: Robot, options: dict, fast_key=None) -> "Solver":
+    """The kept Solver(robot, **options) of this thread, built (and validated, raising as
+    Solver does) when there is none for the robot as it is now; ``fast_key`` is solve()'s
+    key for tolerance and timeout alone, when no other option is given."""
+    cache = _ONE_CALL.__dict__
+    entry = cache.get(id(robot))
+    if entry is not None and not _current(entry, robot):
+        entry = None
+    key = fast_key if fast_key is not None and len(options) <= 2 and \
+        set(options) <= {"tolerance", "timeout"} else None
+    if key is None:
+        try:
+            key = ("options", _frozen(options))
+        except TypeError:
+            return Solver(robot, **options)
+    solver = None if entry is None else entry[3].get(key)
+    if solver is not None:
+        return solver
+    solver = Solver(robot, **options)       # raises on a bad option, as before
+    if entry is None:
+        entry = (robot, robot.version, copy.deepcopy(robot.solver_settings), {})
+        cache.pop(id(robot), None)
+        while len(cache) >= _ONE_CALL_ROBOTS:
+            del cache[next(iter(cache))]
+        cache[id(robot)] = entry
+    solvers = entry[3]
+    while len(solvers) >= _ONE_CALL_OPTIONS:
+        del solvers[next(iter(solvers))]
+    solvers[key] = solver
+    return solver
 
 
 _kernels_loaded = False
