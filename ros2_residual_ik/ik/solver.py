@@ -594,14 +594,15 @@ def solve(robot: Robot, target, seed=None, tolerance: float | None = None,
     are the fields of ``Settings``. The prepared Solver is kept (``_one_call_solver``), so
     a repeated call costs what ``Solver.solve`` costs.
     """
-    key = (type(tolerance), tolerance, type(timeout), timeout)
     if not options and _kernels_loaded:
-        # the kept Solver's own solve, inlined: this path is what a repeated call costs
-        entry = _ONE_CALL.__dict__.get(id(robot))
+        # the Solver of this thread's last call, when the call repeats it with the same
+        # tolerance and timeout objects; its own solve inlined: this path is what a
+        # repeated call costs
+        last = _LAST.__dict__.get("call")
         try:
-            solver = entry[3].get(key) if entry is not None and entry[0] is robot \
-                and entry[1] == robot.version and entry[2] == robot.solver_settings \
-                else None
+            solver = last[5] if last is not None and last[0] is robot \
+                and last[3] is tolerance and last[4] is timeout \
+                and last[1] == robot.version and last[2] == robot.solver_settings else None
         except (TypeError, ValueError):   # a solver: map whose values do not compare
             solver = None
         if solver is not None:
@@ -609,11 +610,17 @@ def solve(robot: Robot, target, seed=None, tolerance: float | None = None,
             if solver._speed_args is not None:
                 return solver._solve_speed_mode(target, seed, t0)
             return solver._solve(target, seed, t0)
+    key = (type(tolerance), tolerance, type(timeout), timeout)
     if tolerance is not None:
         options["tolerance"] = tolerance
     if timeout is not None:
         options["timeout"] = timeout
-    return _one_call_solver(robot, options, key).solve(target, seed)
+    solver = _one_call_solver(robot, options, key)
+    entry = _ONE_CALL.__dict__.get(id(robot))
+    if entry is not None and (not options or len(options) <= 2 and set(options) <= {
+            "tolerance", "timeout"}):
+        _LAST.call = (robot, entry[1], entry[2], tolerance, timeout, solver)
+    return solver.solve(target, seed)
 
 
 def warmup(robot: Robot, **options: Any) -> None:
@@ -624,8 +631,10 @@ def warmup(robot: Robot, **options: Any) -> None:
 # solve()'s prepared Solvers, per thread (a Solver's Python loop has scratch arrays, so a
 # thread does not share it), per robot (kept while the robot is unchanged: its version and
 # its solver: map), per frozen option set. Per thread: at most _ONE_CALL_ROBOTS robots,
-# _ONE_CALL_OPTIONS option sets each; the oldest goes first.
+# _ONE_CALL_OPTIONS option sets each; the oldest goes first. _LAST: the thread's last call
+# with tolerance and timeout alone, (robot, version, solver: map, tolerance, timeout, Solver)
 _ONE_CALL = threading.local()
+_LAST = threading.local()
 _ONE_CALL_ROBOTS = 8
 _ONE_CALL_OPTIONS = 16
 _PLAIN = (int, float, str, bool, np.number, np.bool_, type(None))
