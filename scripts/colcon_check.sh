@@ -4,7 +4,8 @@
 #      standing in for /opt/ros/jazzy;
 #   2. a fresh copy of this repository in <tmp>/ws/src/ros2_residual_ik, built with the
 #      colcon command of docs/colcon.md;
-#   3. from the install tree, outside the source tree: `residual-ik paper-example`, which
+#   3. from the install tree, outside the source tree: the kernels compiled into numba's
+#      cache there (python -m ros2_residual_ik.ik.precompile); `residual-ik paper-example`, which
 #      finds the robot file through the ament index; then the installed residual_ik_node,
 #      called once with `residual-ik call`, its answer checked by FK.
 #
@@ -82,8 +83,25 @@ SHARE="$WS/install/ros2_residual_ik/share/ros2_residual_ik"
 export ROS_DOMAIN_ID=$((220 + $$ % 12)) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 unset ROS_LOCALHOST_ONLY
 
+# The solver kernels, compiled into numba's cache in the install tree, as docs/colcon.md
+# says to after a build (the node and paper-example then load them)
 t0=$SECONDS
-say "residual-ik paper-example from the install tree (compiles the kernels there)…"
+say "compiling the solver kernels in the install tree (python -m ros2_residual_ik.ik.precompile)…"
+python -m ros2_residual_ik.ik.precompile --every 15 > "$WORK/precompile.txt" 2>&1 \
+  || { cat "$WORK/precompile.txt" >&2; fail "precompile"; }
+python - "$WS/install" <<'EOF' || fail "the kernels were not compiled into the install tree"
+import sys
+from pathlib import Path
+
+import ros2_residual_ik.ik.steps as steps
+
+assert Path(steps.__file__).resolve().is_relative_to(Path(sys.argv[1]).resolve()), steps.__file__
+assert any(Path(steps.__file__).parent.glob("__pycache__/steps.solve_attempt-*.nbc"))
+EOF
+say "  $(tail -n 1 "$WORK/precompile.txt" | sed 's/^ *//') ($((SECONDS - t0)) s)"
+
+t0=$SECONDS
+say "residual-ik paper-example from the install tree…"
 "$BIN/residual-ik" paper-example > "$WORK/paper.txt" 2>&1 || { cat "$WORK/paper.txt" >&2; fail "paper-example"; }
 grep -q "on $SHARE/config/seed_7dof.yaml" "$WORK/paper.txt" \
   || { cat "$WORK/paper.txt" >&2; fail "paper-example did not take the installed robot file"; }
@@ -124,5 +142,6 @@ rc=0
 wait "$NODE_PID" || rc=$?
 NODE_PID=""
 [[ $rc == 0 ]] || { cat "$WORK/node.log" >&2; fail "the node exited with $rc on SIGINT"; }
-say "  node served and stopped cleanly on SIGTERM ($((SECONDS - t0)) s)"
+say "  node served and stopped cleanly on SIGTERM ($((SECONDS - t0)) s; \
+$(grep -o 'solver ready in [0-9.]* s' "$WORK/node.log" | head -n 1))"
 say "done in $((SECONDS - start)) s"

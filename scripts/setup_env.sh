@@ -10,6 +10,7 @@
 #   6. interface packages built with CMake and installed into the venv: tf2_msgs (Jazzy's
 #      definitions, vendor/tf2_msgs; there is no tf2_msgs wheel), skipped when a tf2_msgs
 #      already imports, then ros2_residual_ik_interfaces (SolveIK.srv)
+#   7. the solver's kernels compiled into numba's cache (python -m ros2_residual_ik.ik.precompile)
 #
 # Environment: VENV (default <repo>/.venv), PYTHON (default python3.11),
 #              SETUP_FORCE=1 to redo every step.
@@ -135,5 +136,18 @@ else
 fi
 build_interface ros2_residual_ik_interfaces "$ROOT/ros2_residual_ik_interfaces" \
   "from ros2_residual_ik_interfaces.srv import SolveIK; SolveIK.Request()"
+
+# 7. the solver's kernels, compiled into numba's cache beside this tree's sources, so that
+#    the node and the tests load them (about a second) instead of compiling at their first
+#    start. Every run: a cached kernel is only loaded (a few seconds), and a changed source
+#    is compiled again (ik/kernel_cache.py drops what it invalidates).
+say "solver kernels (the first time on a machine: compiled, about 1-2 minutes)…"
+t0=$SECONDS
+if ! (cd "$ROOT" && PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}" \
+      "$VENV/bin/python" -m ros2_residual_ik.ik.precompile --every 15 | sed 's/^/[setup] /'); then
+  say "compiling the solver kernels FAILED" >&2
+  exit 1
+fi
+say "solver kernels: ready ($((SECONDS - t0)) s)"
 
 say "environment ready: $VENV"
