@@ -18,19 +18,18 @@ PARTS = ("node", "modes")
 
 
 def _listen(state):
-    """Keep the name of the outermost kernel numba is compiling in ``state``."""
+    """Keep in ``state`` the kernels numba is compiling, outermost first (``stack``), and
+    how many compiles have started (``compiled``)."""
     from numba.core import event
 
     class Compiles(event.Listener):
         def on_start(self, ev):
-            state["depth"] += 1
-            if state["depth"] == 1:
-                func = ev.data["dispatcher"].py_func
-                state["kernel"] = f"{func.__module__.rsplit('.', 1)[-1]}.{func.__name__}"
-                state["compiled"] += 1
+            func = ev.data["dispatcher"].py_func
+            state["stack"].append(f"{func.__module__.rsplit('.', 1)[-1]}.{func.__name__}")
+            state["compiled"] += 1
 
         def on_end(self, ev):
-            state["depth"] -= 1
+            state["stack"].pop()
 
     listener = Compiles()
     event.register("numba:compile", listener)
@@ -62,16 +61,18 @@ def compile_kernels(parts=PARTS, robot_file="seed_7dof", every=10.0, out=sys.std
     """Compile (or load) the kernels of ``parts``; returns {part: seconds}. Prints a line
     per part and, while one takes long, every ``every`` seconds."""
     from ..model.config import find_robot_config, load_robot
-    state = {"depth": 0, "kernel": None, "compiled": 0, "done": False}
+    state = {"stack": [], "compiled": 0, "done": False}
     _listen(state)
     t0 = time.monotonic()
 
     def heartbeat():
         while not state["done"]:
             time.sleep(every)
-            if not state["done"] and state["kernel"]:
-                print(f"  compiling… {time.monotonic() - t0:.0f} s ({state['kernel']})",
-                      file=out, flush=True)
+            stack = list(state["stack"])
+            if not state["done"] and stack:
+                path = stack if len(stack) <= 3 else stack[:2] + ["…", stack[-1]]
+                print(f"  compiling… {time.monotonic() - t0:.0f} s, {state['compiled']} "
+                      f"functions so far ({' > '.join(path)})", file=out, flush=True)
 
     threading.Thread(target=heartbeat, daemon=True).start()
     robot = load_robot(find_robot_config(robot_file))

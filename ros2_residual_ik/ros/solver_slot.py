@@ -95,8 +95,9 @@ class SolverSlot(Component):
         put it in. Call under ``lock`` when the node is serving."""
         robot = solver.robot
         t0 = time.monotonic()
-        self.logger.info(f"loading the solver kernels for {robot.name} "
-                         "(the first run on a machine compiles them, about a minute)")
+        self.logger.info(f"loading the solver kernels for {robot.name} (from numba's cache, "
+                         "about a second; where neither the set-up nor python -m "
+                         "ros2_residual_ik.ik.precompile ran, compiled, over a minute)")
         solver.warmup()
         self.logger.info(f"solver ready in {time.monotonic() - t0:.1f} s")
         for callback in self.on_install:
