@@ -4,8 +4,8 @@
 #      standing in for /opt/ros/jazzy;
 #   2. a fresh copy of this repository in <tmp>/ws/src/ros2_residual_ik, built with the
 #      colcon command of docs/colcon.md;
-#   3. from the install tree, outside the source tree: the kernels compiled into numba's
-#      cache there (python -m ros2_residual_ik.ik.precompile); `residual-ik paper-example`, which
+#   3. from the install tree, outside the source tree: the kernels that the build compiled
+#      into numba's cache there (setup.py's install step); `residual-ik paper-example`, which
 #      finds the robot file through the ament index; then the installed residual_ik_node,
 #      called once with `residual-ik call`, its answer checked by FK.
 #
@@ -83,13 +83,10 @@ SHARE="$WS/install/ros2_residual_ik/share/ros2_residual_ik"
 export ROS_DOMAIN_ID=$((220 + $$ % 12)) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 unset ROS_LOCALHOST_ONLY
 
-# The solver kernels, compiled into numba's cache in the install tree, as docs/colcon.md
-# says to after a build (the node and paper-example then load them)
-t0=$SECONDS
-say "compiling the solver kernels in the install tree (python -m ros2_residual_ik.ik.precompile)…"
-python -m ros2_residual_ik.ik.precompile --every 15 > "$WORK/precompile.txt" 2>&1 \
-  || { cat "$WORK/precompile.txt" >&2; fail "precompile"; }
-python - "$WS/install" <<'EOF' || fail "the kernels were not compiled into the install tree"
+# The build's install step compiled the solver kernels into numba's cache in the install
+# tree (setup.py, InstallAndCompile), so the node and paper-example load them
+cached=0
+python - "$WS/install" <<'EOF' && cached=1
 import sys
 from pathlib import Path
 
@@ -98,7 +95,12 @@ import ros2_residual_ik.ik.steps as steps
 assert Path(steps.__file__).resolve().is_relative_to(Path(sys.argv[1]).resolve()), steps.__file__
 assert any(Path(steps.__file__).parent.glob("__pycache__/steps.solve_attempt-*.nbc"))
 EOF
-say "  $(tail -n 1 "$WORK/precompile.txt" | sed 's/^ *//') ($((SECONDS - t0)) s)"
+if [[ $cached != 1 ]]; then
+  cat "$WS"/log/latest_build/ros2_residual_ik/stdout*.log >&2 || true
+  fail "the build did not compile the kernels into the install tree"
+fi
+say "  the build compiled the solver kernels in the install tree: $(grep -h 'solver kernels ready' \
+"$WS"/log/latest_build/ros2_residual_ik/stdout*.log | tail -n 1 | sed 's/^ *//')"
 
 t0=$SECONDS
 say "residual-ik paper-example from the install tree…"

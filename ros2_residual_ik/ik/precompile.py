@@ -5,7 +5,8 @@ beside the source (or below NUMBA_CACHE_DIR); a process that finds it there load
 about a second instead of compiling for a minute. ``python -m ros2_residual_ik.ik.precompile``
 makes the calls the node's start and a solve in every mode make, so that what they need
 is in the cache of the tree it runs from: scripts/setup_env.sh runs it for the source
-tree (``make run``, ``make test``), and setup.py's install step for a colcon install tree.
+tree (``make run``, ``make test``), and setup.py's install step (``colcon build``) for an
+install tree.
 A kernel already cached is only loaded. Progress (the kernel being compiled, the time so
 far) is printed every ``--every`` seconds.
 """
