@@ -11,7 +11,8 @@ client:
 1. Service round trip: --calls SolveIK calls, timed from call_async to the answer
    (request, solve, response, DDS both ways). Two target sets: "near" (the target is
    FK(q) and the seed q plus up to 0.1 rad per joint, as in tracking) and "random" (the
-   target is FK(q), q uniform within the limits, seed the middle of the limits).
+   target is FK(q), q uniform within the limits, seed the middle of the limits). With
+   --trajectory, both again with publish_trajectory (the motion in the answer).
 2. Topic stream: target_pose at --rate Hz for --stream-seconds along a 5 cm circle, header
    stamped at sending; joint_states are published at the same rate. Every
    joint_trajectory received is matched to the target it ends on (FK of its last point)
@@ -66,7 +67,7 @@ class Client(BenchClient):
                                         stamp=self.node.get_clock().now().to_msg()))
 
 
-def service_bench(client, robot, calls, rng, label):
+def service_bench(client, robot, calls, rng, label, trajectory=False):
     rows = []
     lo, hi = joint_range(robot)
     for k in range(calls):
@@ -79,6 +80,7 @@ def service_bench(client, robot, calls, rng, label):
             seed = robot.mid.copy()
         req.seed.name = robot.joint_names
         req.seed.position = [float(v) for v in seed]
+        req.publish_trajectory = trajectory
         t0 = time.perf_counter()
         res = client.call(req)
         dt = time.perf_counter() - t0
@@ -186,9 +188,10 @@ def run_robot(name, args, domain):
         out = {"robot": robot.name, "n": robot.n, "config": os.path.relpath(config, ROOT)}
         progress(f"{robot.name}: transport baseline (get_parameters), {args.calls} calls")
         out["baseline_get_parameters"] = transport_baseline(client, args.calls)
-        for label in ("near", "random"):
+        for label in service_sets(args):
             progress(f"{robot.name}: service, {args.calls} {label} targets")
-            out[f"service_{label}"] = service_bench(client, robot, args.calls, rng, label)
+            out[f"service_{label}"] = service_bench(
+                client, robot, args.calls, rng, label.split("+")[0], "+" in label)
         if args.stream_seconds > 0:
             progress(f"{robot.name}: topic stream {args.rate:g} Hz for "
                      f"{args.stream_seconds:g} s")
@@ -197,6 +200,13 @@ def run_robot(name, args, domain):
     finally:
         client.close()
         node.stop(timeout=10.0)
+
+
+def service_sets(args):
+    """The service's target sets: near and random, and with --trajectory each again with
+    publish_trajectory (the answer carries the motion, which the node also publishes)."""
+    sets = ["near", "random"]
+    return sets + [f"{x}+trajectory" for x in sets] if args.trajectory else sets
 
 
 def markdown(report):
@@ -212,7 +222,7 @@ def markdown(report):
         lines.append(f"| {r['robot']} | get_parameters (transport baseline) | {b['n']} | - "
                      f"| {b['median_ms']:.2f} | {b['p90_ms']:.2f} | {b['p99_ms']:.2f} "
                      f"| {b['max_ms']:.2f} | - | - |")
-        for label in ("near", "random"):
+        for label in [k[len("service_"):] for k in r if k.startswith("service_")]:
             s = r[f"service_{label}"]
             lines.append(f"| {r['robot']} | {label} | {s['n']} | {100 * s['success_rate']:.1f} % "
                          f"| {s['median_ms']:.2f} | {s['p90_ms']:.2f} | {s['p99_ms']:.2f} "
@@ -248,6 +258,8 @@ def main(argv=None):
     ap.add_argument("--stream-seconds", type=float, default=30.0)
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--trajectory", action="store_true",
+                    help="also the near and random sets with publish_trajectory")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
