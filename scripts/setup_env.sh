@@ -141,10 +141,11 @@ build_interface ros2_residual_ik_interfaces "$ROOT/ros2_residual_ik_interfaces" 
 #    the node and the tests load them (about a second) instead of compiling at their first
 #    start. Every run: a cached kernel is only loaded (a few seconds), and a changed source
 #    is compiled again (ik/kernel_cache.py drops what it invalidates).
-say "solver kernels (the first time on a machine: compiled, about 1-2 minutes)…"
+say "solver kernels (the first time on a machine and tree: compiled, 1-3 minutes)…"
 t0=$SECONDS
 if ! (cd "$ROOT" && PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}" \
-      "$VENV/bin/python" -m ros2_residual_ik.ik.precompile --every 15 | sed 's/^/[setup] /'); then
+      "$VENV/bin/python" -m ros2_residual_ik.ik.precompile --every 15 \
+        | while IFS= read -r line; do say "$line"; done); then   # each line as it comes
   say "compiling the solver kernels FAILED" >&2
   exit 1
 fi
