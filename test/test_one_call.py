@@ -130,3 +130,12 @@ def test_a_reassigned_tip_is_solved_for():
     result = solve(robot, T, seed=robot.mid, tolerance=1e-6, timeout=0.05)
     assert result.success
     assert check_solution(robot, T, result.q).ok
+
+
+def test_a_private_attribute_kept_on_the_robot_does_not_count_as_a_change():
+    robot = load_robot(find_robot_config("ur5"))
+    version = robot.version
+    robot._a_cache_of_someone = object()
+    assert robot.version == version
+    robot.name = "renamed"
+    assert robot.version == version + 1

@@ -88,7 +88,7 @@ class Robot:
     """A serial chain with joint limits, velocity, acceleration and jerk limits.
 
     ``tip`` is the fixed transform from the last joint's moving frame to the tip frame.
-    ``version`` counts the assignments to its attributes (see ``__setattr__``).
+    ``version`` counts the assignments to its public attributes (see ``__setattr__``).
     """
 
     def __init__(self, joints: list[Joint], tip: np.ndarray | None = None,
@@ -162,11 +162,13 @@ class Robot:
         self._draw_span = np.where(self.limited, self.upper, np.pi) - self._draw_low
 
     def __setattr__(self, name, value):
-        # every assignment to an attribute, at construction or later, moves ``version`` on:
-        # what is prepared from a Robot (solve()'s Solvers, the seed table) is rebuilt
-        # when it has changed. Arrays changed in place are not seen; assign new ones.
+        # every assignment to a public attribute, at construction or later, moves
+        # ``version`` on: what is prepared from a Robot (solve()'s Solvers, the seed table)
+        # is rebuilt when it has changed. Arrays changed in place are not seen; assign new
+        # ones. Private attributes (scratch, caches kept on the robot) do not count.
         object.__setattr__(self, name, value)
-        object.__setattr__(self, "version", self.__dict__.get("version", 0) + 1)
+        if not name.startswith("_"):
+            object.__setattr__(self, "version", self.__dict__.get("version", 0) + 1)
 
     # -- description ---------------------------------------------------------------------
     @property
