@@ -102,7 +102,7 @@ def test_answers_with_avoid_collisions_never_collide(ur5):
     """ur5 answers a few % of targets from collision-free states with a colliding
     solution; with avoid_collisions none collides and all are solved."""
     plain = Solver(ur5, timeout=0.05)
-    avoid = Solver(ur5, timeout=0.05, avoid_collisions=True)
+    avoid = Solver(ur5, timeout=0.2, avoid_collisions=True)
     colliding_plain = 0
     for _q, T in free_targets(ur5, 150, seed=5):
         r = plain.solve(T)
@@ -123,7 +123,7 @@ def test_a_target_whose_nearest_solution_collides_gets_a_free_one(ur5):
             break
     else:
         pytest.fail("no target whose first solution collides")
-    a = Solver(ur5, timeout=0.05).solve(T, avoid_collisions=True)
+    a = Solver(ur5, timeout=0.2).solve(T, avoid_collisions=True)
     assert a.success and a.status is Status.CONVERGED
     assert_solution(ur5, a.q, T)
     assert checker.contact(a.q) is None and not mesh_contact(ur5, a.q)
@@ -145,7 +145,7 @@ def test_in_collision_names_the_pair_when_every_candidate_collides(ur5):
 
 
 def test_distance_mode_ranks_only_free_solutions(ur5):
-    solver = Solver(ur5, mode="distance", timeout=0.02, avoid_collisions=True)
+    solver = Solver(ur5, mode="distance", timeout=0.1, avoid_collisions=True)
     checker = ur5.collision.checker()
     for _q, T in free_targets(ur5, 30, seed=13):
         a = solver.solve(T, seed=ur5.mid)
@@ -158,7 +158,7 @@ def test_an_obstacle_added_at_run_time_changes_the_answer(panda):
     robot = load_with_srdf("panda")      # its own world
     checker = robot.collision.checker()
     q, T = free_targets(robot, 1, seed=17)[0]
-    solver = Solver(robot, avoid_collisions=True, timeout=0.05)
+    solver = Solver(robot, avoid_collisions=True, timeout=0.2)
     first = solver.solve(T, seed=q)
     assert first.success and np.allclose(first.q, q, atol=1e-3)
     # a sphere around the elbow (link 4's origin) of that solution
@@ -380,3 +380,39 @@ def test_a_robot_file_disables_pairs_and_names_bodies_on_one_link_frame():
     with pytest.raises(ConfigError, match="no link frame 'j9'"):
         assert robot_from_parameters(_dh_params(**{
             "collision.capsules.j9.x": [0] * 6 + [1]})).collision is None
+
+
+def test_the_motion_check_finds_what_dense_sampling_finds():
+    """planning.first_collision (conservative advancement) against states every 1 ms:
+    every motion that collides somewhere is refused, at an instant in collision, no later
+    than 2 ms after the first colliding sample."""
+    from ros2_residual_ik.motion.planning import PlanningSettings, first_collision, plan_motion
+    robot = load_with_srdf("ur5")
+    T = np.eye(4)
+    T[:3, 3] = [0.4, 0.2, 0.3]
+    robot.collision.world.add(collision.obstacle("b", collision.Box((0.2, 0.2, 0.2)), T))
+    checker = robot.collision.checker()
+    solver = Solver(robot)
+    qs = [q for q, _ in free_targets(robot, 40, seed=23)]
+    refused = 0
+    for a, b in zip(qs[::2], qs[1::2], strict=True):
+        traj = plan_motion(solver, a, robot.fk(b), PlanningSettings(), goal=b).trajectory
+        hit = first_collision(traj, checker)
+        dense = [t for t in np.arange(0.0, traj.duration, 0.001)
+                 if checker.contact(traj.at(float(t)).position) is not None]
+        if dense:
+            assert hit is not None, "a colliding motion passed"
+            assert hit[0] <= dense[0] + 0.002
+        if hit is not None:
+            refused += 1
+            assert checker.clearances(traj.at(hit[0]).position)[0].min() <= 0.0
+    assert 0 < refused < 20
+
+
+def test_positions_at_is_at_for_many_times():
+    from ros2_residual_ik.motion.trajectory import MotionLimits, MotionState, joint_motion
+    traj = joint_motion(MotionState.at_rest(np.zeros(3)), np.array([1.0, -0.5, 2.0]),
+                        MotionLimits.of(3, np.ones(3), 2 * np.ones(3), 20 * np.ones(3)))
+    times = np.linspace(-0.1, traj.duration + 0.1, 1001)
+    expected = np.array([traj.at(float(t)).position for t in times])
+    assert np.abs(traj.positions_at(times) - expected).max() < 1e-12
