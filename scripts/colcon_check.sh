@@ -53,11 +53,21 @@ names=$(cd "$WS/src/ros2_residual_ik" && colcon list --names-only | sort | tr '\
   || fail "colcon list in the repository found: $names"
 t0=$SECONDS
 say "colcon build in $WS…"
-# PyPI has no tf2_msgs wheel, and a real Jazzy install has its own (rosdep brings
-# ros-jazzy-tf2-msgs), so vendor/tf2_msgs carries a COLCON_IGNORE. Here it stands in for
-# that package as a source checkout beside the project, ws/src/tf2_msgs.
-cp -r "$ROOT/vendor/tf2_msgs" "$WS/src/tf2_msgs"
-rm -f "$WS/src/tf2_msgs/COLCON_IGNORE"
+# PyPI has no tf2_msgs, object_recognition_msgs or moveit_msgs wheel, and a real Jazzy
+# install has its own (rosdep brings ros-jazzy-tf2-msgs, ros-jazzy-moveit-msgs), so the
+# folders in vendor/ carry a COLCON_IGNORE. Each one that does not import here stands in
+# for that package as a source checkout beside the project, ws/src/<name>, as
+# setup_env.sh builds them only where they do not import.
+expected=2
+for pkg in tf2_msgs object_recognition_msgs moveit_msgs; do
+  if python -c "import $pkg.msg" > /dev/null 2>&1; then
+    say "  $pkg: provided by the environment"
+    continue
+  fi
+  cp -r "$ROOT/vendor/$pkg" "$WS/src/$pkg"
+  rm -f "$WS/src/$pkg/COLCON_IGNORE"
+  expected=$((expected + 1))
+done
 # The command of docs/colcon.md
 if ! (cd "$WS" && AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" \
       colcon build --base-paths src src/ros2_residual_ik/ros2_residual_ik_interfaces \
@@ -66,7 +76,8 @@ if ! (cd "$WS" && AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" \
   KEEP=1
   fail "colcon build (log: $WORK/build.log)"
 fi
-grep -q "3 packages finished" "$WORK/build.log" || { cat "$WORK/build.log" >&2; fail "expected 3 packages"; }
+grep -q "$expected packages finished" "$WORK/build.log" \
+  || { cat "$WORK/build.log" >&2; fail "expected $expected packages"; }
 say "  $(grep 'packages finished' "$WORK/build.log") ($((SECONDS - t0)) s)"
 
 # 3. the install tree, as `source install/setup.bash` sets it up; commands run from $WORK,

@@ -8,8 +8,10 @@
 #   4. the project's Python dependencies, and the URDF packages the tests load
 #   5. `pip install -e .` of the root package (console scripts residual-ik, residual_ik_node)
 #   6. interface packages built with CMake and installed into the venv: tf2_msgs (Jazzy's
-#      definitions, vendor/tf2_msgs; there is no tf2_msgs wheel), skipped when a tf2_msgs
-#      already imports, then ros2_residual_ik_interfaces (SolveIK.srv)
+#      definitions, vendor/tf2_msgs; there is no tf2_msgs wheel), object_recognition_msgs
+#      and moveit_msgs (the part MoveIt's compute_ik, compute_fk and CollisionObject use,
+#      vendor/, byte for byte as upstream: vendor/UPSTREAM.json), each skipped when such a
+#      package already imports, then ros2_residual_ik_interfaces (SolveIK.srv)
 #
 # Environment: VENV (default <repo>/.venv), PYTHON (default python3.11),
 #              SETUP_FORCE=1 to redo every step.
@@ -125,14 +127,23 @@ build_interface() {  # build_interface NAME SOURCE_DIR IMPORT_CHECK
   say "$name: built and installed ($((SECONDS - t0)) s)"
 }
 
-# tf2_msgs: only where no tf2_msgs exists yet (a stamp of ours counts as ours)
-if [[ -f "$STAMPS/iface-tf2_msgs" ]] || \
-    ! "$VENV/bin/python" -c "import tf2_msgs.msg" > /dev/null 2>&1; then
-  build_interface tf2_msgs "$ROOT/vendor/tf2_msgs" \
-    "from tf2_msgs.msg import TFMessage; TFMessage()"
-else
-  say "tf2_msgs: provided by the environment"
-fi
+# A vendored package, only where no such package exists yet (a stamp of ours counts as ours)
+build_vendored() {  # build_vendored NAME IMPORT_CHECK
+  local name=$1 check=$2
+  if [[ -f "$STAMPS/iface-$name" ]] || \
+      ! "$VENV/bin/python" -c "import $name.msg" > /dev/null 2>&1; then
+    build_interface "$name" "$ROOT/vendor/$name" "$check"
+  else
+    say "$name: provided by the environment"
+  fi
+}
+build_vendored tf2_msgs "from tf2_msgs.msg import TFMessage; TFMessage()"
+# moveit_msgs (the part compute_ik, compute_fk and /collision_object use) needs
+# object_recognition_msgs/ObjectType; neither is on PyPI
+build_vendored object_recognition_msgs \
+  "from object_recognition_msgs.msg import ObjectType; ObjectType()"
+build_vendored moveit_msgs \
+  "from moveit_msgs.srv import GetPositionIK, GetPositionFK; GetPositionIK.Request()"
 build_interface ros2_residual_ik_interfaces "$ROOT/ros2_residual_ik_interfaces" \
   "from ros2_residual_ik_interfaces.srv import SolveIK; SolveIK.Request()"
 
