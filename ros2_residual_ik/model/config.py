@@ -11,6 +11,7 @@ import numpy as np
 import yaml
 
 from ..errors import ConfigError, EmptyChainError, closest, nearest
+from .links import rigid_links
 from .robot import Joint, Robot, dh_chain, joint_transform, xyz_rpy_transform
 from .settings import SETTING_NAMES
 from .urdf import complete, read_chain
@@ -301,8 +302,12 @@ def robot_from_parameters(params: dict, base_dir: str = ".") -> Robot:
     if joints:
         joints[0].origin = _transform(params, "base") @ joints[0].origin
     tip = tip @ _transform(params, "tool")
-    return Robot(joints, tip, name=name, base_frame=base_frame, tip_frame=tip_frame,
-                 solver_settings=solver)
+    robot = Robot(joints, tip, name=name, base_frame=base_frame, tip_frame=tip_frame,
+                  solver_settings=solver)
+    if kind == "urdf":   # the named links MoveIt's services may ask for (model/links.py)
+        robot.links = rigid_links(text, base_frame, robot.joint_names,
+                                  _transform(params, "base"))
+    return robot
 
 
 def known_keys() -> frozenset:

@@ -98,13 +98,17 @@ def check_answer(robot: Robot, settings: Settings, pose, frame_pose: np.ndarray,
                  goal: Sequence[float],
                  trajectory_positions: np.ndarray | None = None,
                  bound: float | None = None, trajectory_velocities=None,
-                 trajectory_accelerations=None) -> None:
+                 trajectory_accelerations=None, link_offset: np.ndarray | None = None,
+                 within: Robot | None = None) -> None:
     """Raise AnswerRejected unless FK of ``goal`` reaches the request's own ``pose`` (a
     geometry_msgs/Pose in the frame whose base-frame pose is ``frame_pose``) within the
     solver's tolerance (or within ``bound`` [m and rad] for a goal known to be
     approximate), ``goal`` lies within the limits, and, when given, every trajectory point
     is finite and within the limits and the last one is ``goal`` (wrapped); given, the
-    points' velocities and accelerations must keep the robot's limits."""
+    points' velocities and accelerations must keep the robot's limits. With
+    ``link_offset`` (the 4x4 from the tip to a link rigidly on it) the pose is that
+    link's; ``within`` is a robot with narrower limits (a request's joint constraints)
+    that ``goal`` must keep instead of ``robot``'s."""
     T = request_target(pose, frame_pose)
     position_tol, rotation_tol = tolerances(settings)
     if bound is not None:
@@ -114,6 +118,8 @@ def check_answer(robot: Robot, settings: Settings, pose, frame_pose: np.ndarray,
     if q.shape != (robot.n,) or not np.all(np.isfinite(q)):
         raise AnswerRejected(f"the answer has {q.size} values or is not finite")
     actual = robot.fk(q)
+    if link_offset is not None:
+        actual = actual @ link_offset
     position_error = float(np.linalg.norm(actual[:3, 3] - T[:3, 3]))
     orientation_error = rotation_angle(T, actual)
     if not (position_error <= position_tol + ROUNDING and (
@@ -123,7 +129,7 @@ def check_answer(robot: Robot, settings: Settings, pose, frame_pose: np.ndarray,
             f"{position_error:.3g} m, orientation error {orientation_error:.3g} rad "
             f"(tolerance {position_tol:g} m, "
             f"{rotation_tol if rotation_tol is not None else math.inf:g} rad)")
-    excess = limit_excess(robot, q)
+    excess = max(limit_excess(robot, q), 0.0 if within is None else limit_excess(within, q))
     if excess > 0.0:
         raise AnswerRejected(f"the answer lies {excess:.3g} outside a joint limit")
     if trajectory_positions is None:
@@ -192,7 +198,8 @@ class AnswerGuard:
 
     def verify(self, settings: Settings, robot: Robot, msg, goal,
                frame_pose: np.ndarray | None, trajectory=None,
-               bound: float | None = None) -> None:
+               bound: float | None = None, link_offset: np.ndarray | None = None,
+               within: Robot | None = None) -> None:
         """Raise RequestError unless the answer ``goal`` (and ``trajectory``) to the
         PoseStamped ``msg`` passes; ``bound`` replaces the solver's tolerance for an
         approximate teleop goal."""
@@ -205,7 +212,8 @@ class AnswerGuard:
             check_answer(robot, settings, msg.pose, self.frame_pose(robot, msg, frame_pose),
                          goal, None if trajectory is None else trajectory.positions, bound,
                          None if trajectory is None else trajectory.velocities,
-                         None if trajectory is None else trajectory.accelerations)
+                         None if trajectory is None else trajectory.accelerations,
+                         link_offset, within)
         except AnswerRejected as exc:
             self._counters.count("guard_rejections")
             self._logger.error(f"internal error caught by the last guard, answer "

@@ -13,13 +13,18 @@ import math
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
+import numpy as np
+from geometry_msgs.msg import PoseStamped
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from ..errors import IKError
-from ..ik.solver import MODES
+from ..ik.solver import MODES, Solver
+from ..model.links import narrowed
+from ..model.robot import Robot
 from .codes import (
     FAILURE,
     INVALID_GOAL_CONSTRAINTS,
@@ -38,6 +43,32 @@ from .service_queue import Job, ServiceQueue
 
 # Requests the executor takes off the DDS queue in one go (the others wait for the next).
 TAKE_BURST = 64
+
+
+@dataclass
+class SolveCall:
+    """One IK request on the shared solve path, whichever service it came by."""
+    target: PoseStamped                # the pose of the tip, or of ``link_offset``'s link
+    seed: Callable                     # robot -> seed array, or None: the measured state
+    timeout: float = 0.0               # 0: the solver's default
+    mode: str = ""
+    position_only: bool = False
+    publish_trajectory: bool = False
+    link_offset: np.ndarray | None = None   # 4x4 tip -> the link the target is for
+    limits: tuple | None = None        # (lower, upper) narrowing the robot's limits
+    check: Callable | None = None      # (robot, q) -> None or raises RequestError
+
+
+@dataclass
+class SolveOutcome:
+    robot: Robot
+    solver: Solver
+    result: object                     # the IKResult
+    q: np.ndarray                      # the answer's joints (a motion's goal when published)
+    seed: np.ndarray
+    failure: RequestError | None = None
+    message: str = ""
+    trajectory: JointTrajectory | None = None
 
 
 class DeferredService:
@@ -106,6 +137,8 @@ class SolveService(Component):
         self._service: DeferredService | None = None
         self._in_service = 0            # requests taken and not yet answered
         self._in_service_lock = threading.Lock()
+        self._narrowed: dict = {}       # (solver, limits) -> Solver on narrowed limits
+        self._narrowed_lock = threading.Lock()
 
     def activate(self) -> None:
         self._service = DeferredService(
@@ -148,22 +181,54 @@ class SolveService(Component):
 
     # -- admission ------------------------------------------------------------------------
     def _take(self, request, header) -> None:
+        self.admit(self, request, header)
+
+    def admit(self, endpoint, request, header) -> None:
+        """File a request of ``endpoint`` (this service, or another one sharing its queue
+        and workers, such as compute_ik) in the queue, or answer it busy at once. An
+        endpoint has ``response()``, ``serve(request, response)``, ``busy(response,
+        message)``, ``budget(request)``, ``send(response, header)`` and
+        ``answered(request, response)``."""
         self._counters.count("service_calls")
         with self._in_service_lock:
             self._in_service += 1
-        job = Job((request, SolveIK.Response(), header))
+        job = Job((endpoint, request, endpoint.response(), header))
         refused = self.queue.submit(job)
         if refused is not None:
-            self._reply(self._busy(job.payload[1], refused), header, job.arrival)
+            self._reply(endpoint, self._busy(endpoint, job.payload[2], refused), header,
+                        job.arrival)
 
-    def _reply(self, response, header, taken_at: float, budget: float = 0.0) -> None:
+    # -- solve_ik as an endpoint of the queue ---------------------------------------------
+    def response(self):
+        return SolveIK.Response()
+
+    def send(self, response, header) -> None:
+        self._service.send(response, header)
+
+    def budget(self, request) -> float:
+        timeout = request.timeout if math.isfinite(request.timeout) else 0.0
+        solver = self._slot.solver
+        return timeout if timeout > 0 else \
+            (solver.settings.timeout if solver is not None else 0.0)
+
+    def answered(self, request, response) -> None:
+        self._health.answered(request.target, response)
+
+    def busy(self, response, message: str):
+        response.success = False
+        response.error_code = TIMED_OUT
+        response.message = message
+        return response
+
+    def _reply(self, endpoint, response, header, taken_at: float,
+               budget: float = 0.0) -> None:
         """Send one answer and count it in the node's own latency figures
         (``service_late``: more than its ``budget`` + 50 ms from being taken off the DDS
         queue to being answered)."""
         try:
-            self._service.send(response, header)
+            endpoint.send(response, header)
         except Exception as exc:  # the node is being destroyed: nobody to answer
-            self.logger.warning(f"solve_ik answer not sent: {exc!r}")
+            self.logger.warning(f"answer not sent: {exc!r}")
         finally:
             elapsed = time.monotonic() - taken_at
             with self._in_service_lock:
@@ -173,20 +238,17 @@ class SolveService(Component):
                 self._counters.count("service_late")
 
     def _serve_job(self, job: Job) -> None:
-        request, response, header = job.payload
-        response = self.serve(request, response)
-        timeout = request.timeout if math.isfinite(request.timeout) else 0.0
-        solver = self._slot.solver
-        budget = timeout if timeout > 0 else \
-            (solver.settings.timeout if solver is not None else 0.0)
-        self._reply(response, header, job.arrival, min(budget, 1e3))
-        self._health.answered(request.target, response)   # after the answer is out
+        endpoint, request, response, header = job.payload
+        response = endpoint.serve(request, response)
+        self._reply(endpoint, response, header, job.arrival,
+                    min(endpoint.budget(request), 1e3))
+        endpoint.answered(request, response)   # after the answer is out
 
     def _shed_job(self, job: Job, reason: str) -> None:
-        request, response, header = job.payload
-        self._reply(self._busy(response, reason), header, job.arrival)
+        endpoint, request, response, header = job.payload
+        self._reply(endpoint, self._busy(endpoint, response, reason), header, job.arrival)
 
-    def _busy(self, response, reason: str):
+    def _busy(self, endpoint, response, reason: str):
         """A TIMED_OUT answer: the request was not solved."""
         queue = self.queue
         why = {"queue full": f"{queue.capacity} requests already waiting "
@@ -195,9 +257,7 @@ class SolveService(Component):
                          "(service.max_queue_wait)",
                "shutdown": "the node is shutting down",
                "inactive": "the node is being deactivated"}[reason]
-        response.success = False
-        response.error_code = TIMED_OUT
-        response.message = f"busy, not solved: {why}; send it again later"
+        response = endpoint.busy(response, f"busy, not solved: {why}; send it again later")
         self._counters.count("service_busy")
         self._counters.count("service_answered")
         return response
@@ -234,7 +294,6 @@ class SolveService(Component):
         solver = self._slot.worker_solver()
         if solver is None:
             raise RequestError(FAILURE, "no robot model yet (waiting for robot_description)")
-        robot = solver.robot
         settings = self._settings()
         limit = settings.max_request_timeout
         timeout = request.timeout
@@ -245,45 +304,93 @@ class SolveService(Component):
             raise RequestError(INVALID_GOAL_CONSTRAINTS,
                                f"mode {shorten(request.mode)}; expected '' or one of "
                                f"{', '.join(MODES)}")
-        options = {"mode": request.mode or None, "timeout": timeout or None,
-                   "position_only": True if request.position_only else None}
-        T, note, frame_pose = self._frames.target_in_base(robot, request.target)
-        too_long = joint_state_size_error(request.seed,
-                                          settings.limits.max_joint_state_length)
-        if too_long:
-            raise RequestError(INVALID_ROBOT_STATE, f"seed too long: {too_long}")
-        commander = self._commander
-        if len(request.seed.position) == 0 and len(request.seed.name) == 0:
-            seed = commander.measured_state().position
-        else:
-            seed = seed_from_joint_state(robot, request.seed)
-        solver = solver.with_options(**options)
-        seed = start_state(robot, seed, solver.settings.seed_limit_tolerance)
-        result = solver.solve(T, seed)
+
+        def seed(robot):
+            too_long = joint_state_size_error(request.seed,
+                                              settings.limits.max_joint_state_length)
+            if too_long:
+                raise RequestError(INVALID_ROBOT_STATE, f"seed too long: {too_long}")
+            if len(request.seed.position) == 0 and len(request.seed.name) == 0:
+                return None
+            return seed_from_joint_state(robot, request.seed)
+
+        out = self.solve(solver, SolveCall(request.target, seed, timeout, request.mode,
+                                           request.position_only, request.publish_trajectory))
+        robot, result = out.robot, out.result
         response.solution.header.stamp = self._clock.stamp()
         response.solution.name = robot.joint_names
-        response.solution.position = result.q.tolist()
+        response.solution.position = out.q.tolist()
         response.position_error = result.position_error
         response.orientation_error = result.orientation_error
         response.iterations = int(result.iterations)
         response.solve_time = result.elapsed
+        if out.failure is not None:
+            raise out.failure
+        if out.trajectory is not None:
+            response.trajectory = out.trajectory
+        response.success = True
+        response.error_code = SUCCESS
+        response.message = out.message
+
+    def solve(self, solver: Solver, call: SolveCall) -> SolveOutcome:
+        """The shared solve path of every service (solve_ik, compute_ik): the target in
+        the base frame, the seed, the solve, and on a SUCCESS the motion (with
+        ``publish_trajectory``) and the last guard. Raises RequestError for a request it
+        refuses; a solve that finds no solution is returned with ``failure`` set."""
+        robot = solver.robot
+        options = {"mode": call.mode or None, "timeout": call.timeout or None,
+                   "position_only": True if call.position_only else None}
+        T, note, frame_pose = self._frames.target_in_base(robot, call.target)
+        if call.link_offset is not None:      # the pose is a link's rigidly on the tip
+            T = T @ np.linalg.inv(call.link_offset)
+        commander = self._commander
+        seed = call.seed(robot)
+        if seed is None:
+            seed = commander.measured_state().position
+        solver = solver.with_options(**options)
+        seed = start_state(robot, seed, solver.settings.seed_limit_tolerance)
+        within = robot
+        if call.limits is not None:           # narrowed limits: a solver of their own
+            within = narrowed(robot, *call.limits)
+            solver = self._narrowed_solver(solver, within, call.limits)
+            seed = np.where(within.limited, np.clip(seed, within.lower, within.upper), seed)
+        result = solver.solve(T, seed)
+        out = SolveOutcome(robot, solver, result, result.q, seed)
         if not result.success:
-            raise RequestError(NO_IK_SOLUTION,
-                               f"no IK solution ({result.status.value}): {result.message}; "
-                               "the best effort is in solution")
-        message = result.message + (f"; {note}" if note else "")
-        if request.publish_trajectory:
+            out.failure = RequestError(NO_IK_SOLUTION,
+                                       f"no IK solution ({result.status.value}): "
+                                       f"{result.message}; the best effort is in solution")
+            return out
+        if call.check is not None:
+            call.check(robot, result.q)       # raises RequestError
+        out.message = result.message + (f"; {note}" if note else "")
+        if call.publish_trajectory:
             with self._slot.lock:
                 now = commander.now()
                 takeover = commander.takeover(now)
-                plan, response.trajectory = commander.move(
+                plan, out.trajectory = commander.move(
                     solver, T, result.q, now, takeover,
-                    commander.reference_state(now, takeover, seed), request.target,
+                    commander.reference_state(now, takeover, seed), call.target,
                     frame_pose, **options)
-            response.solution.position = plan.goal.tolist()
-            message += f"; motion of {plan.trajectory.duration:.3f} s published"
+            out.q = plan.goal
+            out.message += f"; motion of {plan.trajectory.duration:.3f} s published"
         else:
-            self._guard.verify(solver.settings, robot, request.target, result.q, frame_pose)
-        response.success = True
-        response.error_code = SUCCESS
-        response.message = message
+            self._guard.verify(solver.settings, robot, call.target, result.q, frame_pose,
+                               link_offset=call.link_offset, within=within)
+        return out
+
+    def _narrowed_solver(self, solver: Solver, within, limits) -> Solver:
+        """A Solver like ``solver`` on the robot with narrowed limits, kept for the next
+        request with the same limits (a new one costs a few milliseconds: its seed
+        table)."""
+        key = (id(solver), limits[0].tobytes(), limits[1].tobytes())
+        with self._narrowed_lock:
+            hit = self._narrowed.get(key)
+            if hit is not None and hit[0] is solver:
+                return hit[1]
+        narrow = Solver(within, **solver.options)
+        with self._narrowed_lock:
+            if len(self._narrowed) >= 64:
+                self._narrowed.clear()
+            self._narrowed[key] = (solver, narrow)
+        return narrow
