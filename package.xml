@@ -28,6 +28,7 @@
   <exec_depend>shape_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>moveit_msgs</exec_depend>
   <exec_depend>tf2_ros</exec_depend>
   <exec_depend>ros2_residual_ik_interfaces</exec_depend>
   <!-- the shipped robot files, found through the ament index (config.py, the launch file) -->

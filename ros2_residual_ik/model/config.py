@@ -34,6 +34,7 @@ NODE_KEYS = frozenset({
     "service.qos_depth", "service.workers", "service.queue_size", "service.max_queue_wait",
     "limits.max_frame_id_length", "limits.max_joint_state_length",
     "tf.enabled", "tf.cache_time", "tf.transform_tolerance",
+    "moveit.enabled", "moveit.group_name",
     "diagnostics.period", "diagnostics.hardware_id", "diagnostics.failure_ratio_warn",
     "diagnostics.teleop_lag_warn", "diagnostics.teleop_lag_error",
     "markers.enabled", "markers.scale",

@@ -5,6 +5,8 @@
 
 Interfaces (names relative to the node's namespace; docs/node.md has the details):
   service    solve_ik          ros2_residual_ik_interfaces/srv/SolveIK   SolveService
+  service    compute_ik        moveit_msgs/srv/GetPositionIK (same queue) MoveItServices
+  service    compute_fk        moveit_msgs/srv/GetPositionFK             MoveItServices
   subscribes joint_states      sensor_msgs/JointState                    JointStateMonitor
   subscribes target_pose       geometry_msgs/PoseStamped (latest wins)   TeleopFollower
   subscribes robot_description std_msgs/String, transient local          SolverSlot
@@ -39,6 +41,7 @@ from .guard import AnswerGuard
 from .health import Counters, Health
 from .joint_states import JointStateMonitor
 from .motion_commander import MotionCommander
+from .moveit import MoveItServices
 from .node_clock import NodeClock
 from .settings import node_settings, unknown_parameters
 from .solve_service import SolveService
@@ -90,6 +93,10 @@ class ResidualIKNode(Node):
         self.service = SolveService(self, self.clock, settings, self.slot, self.frames,
                                     self.commander, self.guard, self.health,
                                     MutuallyExclusiveCallbackGroup())
+        # MoveIt's compute_ik (on the service queue and workers above) and compute_fk
+        self.moveit = MoveItServices(self, self.clock, settings, self.slot, self.frames,
+                                     self.commander, self.service, self.counters,
+                                     MutuallyExclusiveCallbackGroup())
         self.teleop = TeleopFollower(self, self.clock, settings, self.slot, self.frames,
                                      self.commander, self.health)
         self.slot.on_install += [lambda solver: self.joint_states.set_joints(
@@ -97,7 +104,7 @@ class ResidualIKNode(Node):
         # configured in this order, activated in it, and closed in the reverse
         self._inputs = [self.slot, self.joint_states, self.frames, self.guard,
                         self.commander, self.health]
-        self._outputs = [self.health, self.service, self.teleop]
+        self._outputs = [self.health, self.service, self.moveit, self.teleop]
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if not self.MANAGED:            # a managed node waits for configure and activate
             self._configure()

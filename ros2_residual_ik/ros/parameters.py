@@ -141,8 +141,12 @@ NODE_PARAMETERS = [
                   count_up_to(1_000_000)),
 ]
 
-# tf lookups, /diagnostics and RViz markers (docs/node.md)
+# tf lookups, MoveIt's services, /diagnostics and RViz markers (docs/node.md)
 INTERFACE_PARAMETERS = [
+    ParameterSpec("moveit.enabled", True, "serve MoveIt's compute_ik and compute_fk "
+                  "(moveit_msgs; docs/moveit.md)", boolean, read_only=True),
+    ParameterSpec("moveit.group_name", "", "the group_name compute_ik answers to (empty: "
+                  "the robot's name, robot_name); any other is INVALID_GROUP_NAME", text),
     ParameterSpec("tf.enabled", True, "look target frames up in the tf tree (/tf and "
                   "/tf_static; tf2_ros when it is installed)", boolean, read_only=True),
     ParameterSpec("tf.cache_time", 10.0, "how long [s] transforms are kept for lookups "

@@ -140,13 +140,15 @@ class SolveService(Component):
         self._narrowed: dict = {}       # (solver, limits) -> Solver on narrowed limits
         self._narrowed_lock = threading.Lock()
 
+    def service_qos(self) -> QoSProfile:
+        """The QoS of the services sharing this queue (solve_ik, compute_ik)."""
+        return QoSProfile(depth=self._settings().service.qos_depth,
+                          history=HistoryPolicy.KEEP_LAST,
+                          reliability=ReliabilityPolicy.RELIABLE)
+
     def activate(self) -> None:
-        self._service = DeferredService(
-            self._node, SolveIK, "solve_ik",
-            QoSProfile(depth=self._settings().service.qos_depth,
-                       history=HistoryPolicy.KEEP_LAST,
-                       reliability=ReliabilityPolicy.RELIABLE),
-            self._group, self._take)
+        self._service = DeferredService(self._node, SolveIK, "solve_ik", self.service_qos(),
+                                        self._group, self._take)
         self._keep(self._service.service, active=True)
 
     def deactivate(self) -> None:
