@@ -11,7 +11,8 @@
 #      definitions, vendor/tf2_msgs; there is no tf2_msgs wheel), object_recognition_msgs
 #      and moveit_msgs (the part MoveIt's compute_ik, compute_fk and CollisionObject use,
 #      vendor/, byte for byte as upstream: vendor/UPSTREAM.json), each skipped when such a
-#      package already imports, then ros2_residual_ik_interfaces (SolveIK.srv)
+#      package already imports, then ros2_residual_ik_interfaces (SolveIK.srv,
+#      ApplyObstacles.srv, Obstacle.msg)
 #
 # Environment: VENV (default <repo>/.venv), PYTHON (default python3.11),
 #              SETUP_FORCE=1 to redo every step.
@@ -145,6 +146,6 @@ build_vendored object_recognition_msgs \
 build_vendored moveit_msgs \
   "from moveit_msgs.srv import GetPositionIK, GetPositionFK; GetPositionIK.Request()"
 build_interface ros2_residual_ik_interfaces "$ROOT/ros2_residual_ik_interfaces" \
-  "from ros2_residual_ik_interfaces.srv import SolveIK; SolveIK.Request()"
+  "from ros2_residual_ik_interfaces.srv import SolveIK, ApplyObstacles; from ros2_residual_ik_interfaces.msg import Obstacle; SolveIK.Request(); Obstacle()"
 
 say "environment ready: $VENV"

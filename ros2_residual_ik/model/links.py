@@ -120,6 +120,8 @@ def narrowed(robot: Robot, lower: np.ndarray, upper: np.ndarray) -> Robot:
     r._J = np.empty_like(robot._J)
     r._draw_low = np.where(r.limited, r.lower, -np.pi)
     r._draw_span = np.where(r.limited, r.upper, np.pi) - r._draw_low
+    # the same collision model (the geometry does not depend on the limits), built once
+    r.collision_loader = lambda: robot.collision
     return r
 
 

@@ -170,7 +170,7 @@ class MoveItServices(Component):
                                f"{robot.tip_frame!r}; links on the tip: "
                                f"{self._tip_links(table)}")
         timeout = self._timeout(ik.timeout, settings.max_request_timeout)
-        if ik.avoid_collisions and getattr(robot, "collision", None) is None:
+        if ik.avoid_collisions and robot.collision is None:
             raise RequestError(Codes.COLLISION_CHECKING_UNAVAILABLE,
                                f"avoid_collisions is set, and {robot.name} has no collision "
                                "model; set avoid_collisions false for an answer that is not "
@@ -186,9 +186,10 @@ class MoveItServices(Component):
             others.extend(rest)
             return q
 
+        # move_group checks collisions only when asked to (pymoveit2 always asks)
         out = self._solve.solve(solver, SolveCall(
             pose, seed, timeout, link_offset=None if link == robot.tip_frame else offset,
-            limits=limits, check=check))
+            limits=limits, check=check, avoid_collisions=bool(ik.avoid_collisions)))
         if out.failure is not None:
             raise out.failure
         js = response.solution.joint_state

@@ -22,11 +22,13 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from ..errors import IKError
-from ..ik.solver import MODES, Solver
+from ..ik.solver import MODES, Solver, Status
 from ..model.links import narrowed
 from ..model.robot import Robot
 from .codes import (
+    COLLISION_CHECKING_UNAVAILABLE,
     FAILURE,
+    GOAL_IN_COLLISION,
     INVALID_GOAL_CONSTRAINTS,
     INVALID_ROBOT_STATE,
     NO_IK_SOLUTION,
@@ -57,6 +59,7 @@ class SolveCall:
     link_offset: np.ndarray | None = None   # 4x4 tip -> the link the target is for
     limits: tuple | None = None        # (lower, upper) narrowing the robot's limits
     check: Callable | None = None      # (robot, q) -> None or raises RequestError
+    avoid_collisions: bool | None = None   # None: the node's default (solver option)
 
 
 @dataclass
@@ -306,6 +309,7 @@ class SolveService(Component):
             raise RequestError(INVALID_GOAL_CONSTRAINTS,
                                f"mode {shorten(request.mode)}; expected '' or one of "
                                f"{', '.join(MODES)}")
+        avoid = collision_option(solver.robot, request.collisions)
 
         def seed(robot):
             too_long = joint_state_size_error(request.seed,
@@ -317,7 +321,8 @@ class SolveService(Component):
             return seed_from_joint_state(robot, request.seed)
 
         out = self.solve(solver, SolveCall(request.target, seed, timeout, request.mode,
-                                           request.position_only, request.publish_trajectory))
+                                           request.position_only, request.publish_trajectory,
+                                           avoid_collisions=avoid))
         robot, result = out.robot, out.result
         response.solution.header.stamp = self._clock.stamp()
         response.solution.name = robot.joint_names
@@ -341,7 +346,8 @@ class SolveService(Component):
         refuses; a solve that finds no solution is returned with ``failure`` set."""
         robot = solver.robot
         options = {"mode": call.mode or None, "timeout": call.timeout or None,
-                   "position_only": True if call.position_only else None}
+                   "position_only": True if call.position_only else None,
+                   "avoid_collisions": call.avoid_collisions}
         T, note, frame_pose = self._frames.target_in_base(robot, call.target)
         if call.link_offset is not None:      # the pose is a link's rigidly on the tip
             T = T @ np.linalg.inv(call.link_offset)
@@ -358,6 +364,11 @@ class SolveService(Component):
             seed = np.where(within.limited, np.clip(seed, within.lower, within.upper), seed)
         result = solver.solve(T, seed)
         out = SolveOutcome(robot, solver, result, result.q, seed)
+        if result.status is Status.IN_COLLISION:
+            out.failure = RequestError(GOAL_IN_COLLISION,
+                                       f"no collision-free IK solution: {result.message}; "
+                                       "the colliding solution is in solution")
+            return out
         if not result.success:
             out.failure = RequestError(NO_IK_SOLUTION,
                                        f"no IK solution ({result.status.value}): "
@@ -396,3 +407,22 @@ class SolveService(Component):
                 self._narrowed.clear()
             self._narrowed[key] = (solver, narrow)
         return narrow
+
+
+def collision_option(robot, collisions: int) -> bool | None:
+    """The avoid_collisions option of a request's ``collisions`` field (None: the node's
+    default). Raises RequestError for an unknown value, or AVOID without geometry."""
+    if collisions == SolveIK.Request.COLLISIONS_DEFAULT:
+        return None
+    if collisions == SolveIK.Request.COLLISIONS_IGNORE:
+        return False
+    if collisions == SolveIK.Request.COLLISIONS_AVOID:
+        if robot.collision is None:
+            raise RequestError(COLLISION_CHECKING_UNAVAILABLE,
+                               f"collisions AVOID: {robot.name} has no collision geometry "
+                               "(a URDF's <collision> elements, or collision.capsules in "
+                               "the robot file)")
+        return True
+    raise RequestError(INVALID_GOAL_CONSTRAINTS,
+                       f"collisions {collisions}; expected 0 (DEFAULT), 1 (AVOID) or 2 "
+                       "(IGNORE)")
