@@ -13,6 +13,7 @@ Interfaces (names relative to the node's namespace; docs/node.md has the details
   subscribes robot_description_semantic  (the SRDF), the same            SolverSlot
   subscribes ~/obstacles       ros2_residual_ik_interfaces/msg/Obstacle  ObstacleWorld
   service    ~/apply_obstacles ros2_residual_ik_interfaces/srv/ApplyObstacles
+  subscribes /collision_object moveit_msgs/CollisionObject               CollisionObjectInput
   publishes  joint_trajectory  trajectory_msgs/JointTrajectory           MotionCommander
   publishes  ~/stats, /diagnostics, ~/markers                            Health
   subscribes /tf, /tf_static   tf2_msgs/TFMessage (tf.enabled)           TargetFrames
@@ -39,6 +40,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from ..errors import ConfigError, IKError, InvalidOptionError
 from . import parameters
+from .collision_objects import CollisionObjectInput
 from .guard import AnswerGuard
 from .health import Counters, Health
 from .joint_states import JointStateMonitor
@@ -103,11 +105,12 @@ class ResidualIKNode(Node):
         self.teleop = TeleopFollower(self, self.clock, settings, self.slot, self.frames,
                                      self.commander, self.health)
         self.world = ObstacleWorld(self, self.slot, self.frames, self.counters, state_group)
+        self.collision_objects = CollisionObjectInput(self, settings, self.world, state_group)
         self.slot.on_install += [lambda solver: self.joint_states.set_joints(
             solver.robot.joint_names), self.commander.clear, self.world.adopt]
         # configured in this order, activated in it, and closed in the reverse
         self._inputs = [self.slot, self.joint_states, self.frames, self.guard,
-                        self.commander, self.health, self.world]
+                        self.commander, self.health, self.world, self.collision_objects]
         self._outputs = [self.health, self.service, self.moveit, self.teleop]
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if not self.MANAGED:            # a managed node waits for configure and activate

@@ -23,6 +23,7 @@ class ObstacleWorld(Component):
         self._group = callback_group
         msg, srv = interfaces()
         self._Obstacle, self._Apply = msg.Obstacle, srv.ApplyObstacles
+        self.Obstacle = msg.Obstacle    # what other inputs (/collision_object) hand over
 
     def configure(self) -> None:
         self._keep(self._node.create_subscription(
