@@ -7,6 +7,8 @@ With a running residual_ik node (ros/client.py; rclpy is imported only when one 
   call           call the node's solve_ik service once and print the answer
   send-target    publish PoseStamped teleop targets once or as a stream
   teleop-circle  stream targets along a circle around the tip, report the tracking
+  compute-ik     call MoveIt's compute_ik (GetPositionIK) once (ros/moveit_client.py)
+  compute-fk     call MoveIt's compute_fk (GetPositionFK) once
 
 Exit codes: 0 success; 1 no solution; 2 bad input; 3 ROS packages missing; 4 service or
 joint_states not available; 5 no response in time; 130 interrupted.
@@ -24,7 +26,7 @@ from .ik.solver import MODES, Solver
 from .model.config import find_robot_config, load_robot
 from .model.parsing import parse_numbers, parse_pose
 from .model.transforms import pose_to_matrix
-from .ros import client
+from .ros import client, moveit_client
 from .ros.client import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_NO_SOLUTION, EXIT_OK, ClientError
 
 
@@ -223,6 +225,7 @@ def build_parser():
     p.set_defaults(func=cmd_paper_example)
 
     _add_ros_commands(sub)
+    moveit_client.add_commands(sub)
     return parser
 
 

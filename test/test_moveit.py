@@ -556,3 +556,82 @@ def test_compute_fk_with_a_bad_state(ik):
     req.robot_state.joint_state.position[2] = float("nan")
     res = ik.moveit.fk(req)
     assert res.error_code.val == E.INVALID_ROBOT_STATE
+
+
+def test_pose_and_fk_frame_in_a_tf_frame(ik):
+    """pose_stamped and compute_fk's header in a frame only tf knows (a latched static
+    transform world -> base_link, as tf2_ros's StaticTransformBroadcaster sends it)."""
+    tf2_msgs = ros_import("tf2_msgs.msg")
+    from geometry_msgs.msg import TransformStamped
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from scipy.spatial.transform import Rotation
+    robot = ik.robot
+    world_base = pose_matrix([0.4, -0.3, 0.2],
+                             Rotation.from_euler("xyz", [0.1, -0.2, 0.8]).as_quat())
+    ts = TransformStamped()
+    ts.header.frame_id, ts.child_frame_id = "world", robot.base_frame
+    ts.header.stamp = ik.client_node.get_clock().now().to_msg()
+    t, r = ts.transform.translation, ts.transform.rotation
+    t.x, t.y, t.z = (float(v) for v in world_base[:3, 3])
+    r.x, r.y, r.z, r.w = (float(v) for v in Rotation.from_matrix(world_base[:3, :3]).as_quat())
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         reliability=ReliabilityPolicy.RELIABLE)
+    pub = ik.client_node.create_publisher(tf2_msgs.TFMessage, "/tf_static", latched)
+    try:
+        pub.publish(tf2_msgs.TFMessage(transforms=[ts]))
+        assert wait_for(lambda: "world" in ik.node.frames.transforms.frames(), 10.0)
+        T = goal(robot)
+        res = ik.moveit.ik(ik_request(robot, world_base @ T, frame="world", seed=Q_HOME))
+        q = assert_ik_success(robot, res, T)
+        fk = ik.moveit.fk(fk_request([robot.tip_frame], q, robot, frame="world"))
+        assert fk.error_code.val == E.SUCCESS, fk.error_code.message
+        p, o = fk.pose_stamped[0].pose.position, fk.pose_stamped[0].pose.orientation
+        dp, dr = pose_errors(world_base @ robot.fk(q),
+                             pose_matrix([p.x, p.y, p.z], [o.x, o.y, o.z, o.w]))
+        assert dp < 1e-9 and dr < 1e-9
+        assert fk.pose_stamped[0].header.frame_id == "world"
+    finally:
+        ik.client_node.destroy_publisher(pub)
+
+
+# -- the command line -----------------------------------------------------------------------
+def run_cli(capsys, *argv):
+    from ros2_residual_ik import cli
+    code = cli.main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_cli_compute_ik_and_compute_fk(ik, capsys):
+    robot = ik.robot
+    T = goal(robot)
+    from ros2_residual_ik.model.transforms import matrix_to_pose
+    position, quaternion = matrix_to_pose(T)
+    target = " ".join(f"{v:.12f}" for v in list(position) + list(quaternion))
+    seed = " ".join(str(v) for v in Q_HOME)
+    code, out, err = run_cli(capsys, "compute-ik", "--target", target, "--group", robot.name,
+                             "--seed", seed, "--joint-names", *robot.joint_names,
+                             "--timeout", "0.05", "--json",
+                             "--joint-constraint", f"{robot.joint_names[0]} 0.0 3.0 3.0")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["error_code"]["name"] == "SUCCESS"
+    assert d["solution"]["name"] == robot.joint_names
+    q = np.array(d["solution"]["position"])
+    dp, dr = pose_errors(T, robot.fk(q))
+    assert dp < 1e-4 and dr < 1e-4
+    assert_within_limits(robot, q)
+    code, out, err = run_cli(capsys, "compute-fk", "--links", robot.tip_frame, "--seed",
+                             " ".join(str(v) for v in q), "--joint-names", *robot.joint_names,
+                             "--json")
+    assert code == 0, err
+    pose = json.loads(out)["poses"][0]
+    dp, dr = pose_errors(T, pose_matrix(pose["position"], pose["quaternion"]))
+    assert dp < 1e-4 and dr < 1e-4
+    # a refusal is the node's code and message, exit 1; bad text is exit 2, one line
+    code, out, err = run_cli(capsys, "compute-ik", "--target", target, "--group", "other")
+    assert code == 1 and "INVALID_GROUP_NAME (-15)" in out
+    code, out, err = run_cli(capsys, "compute-ik", "--target", "1 2", "--group", "x")
+    assert code == 2 and err.count("\n") == 1
+    code, out, err = run_cli(capsys, "compute-fk", "--links", "tool0", "--seed", "0.1")
+    assert code == 2 and "--joint-names" in err
