@@ -114,7 +114,8 @@ def test_position_only_takes_three_numbers(capsys):
 
 # ---------------------------------------------------------------- one program
 
-COMMANDS = {"solve", "paper-example", "call", "send-target", "teleop-circle"}
+COMMANDS = {"solve", "paper-example", "call", "send-target", "teleop-circle", "compute-ik",
+            "compute-fk"}
 
 
 def parser_commands(parser):
@@ -145,6 +146,12 @@ def test_one_parser_has_every_command_and_its_docstring_lists_them():
     (["send-target"], "give --target"),
     (["send-target", "--target", "1 2 3 0 0 0 1", "--count", "0"], "--count"),
     (["teleop-circle", "--radius", "-1"], "--radius must be a positive"),
+    (["compute-ik", "--group", "g"], "give --target"),
+    (["compute-ik", "--group", "g", "--target", "0 0 0 0 0 0 1", "--timeout", "-0.5"],
+     "--timeout must be"),
+    (["compute-ik", "--group", "g", "--target", "0 0 0 0 0 0 1", "--joint-constraint", "j 1"],
+     "NAME POSITION ABOVE BELOW"),
+    (["compute-fk"], "give --links"),
     (["teleop-circle", "--config", "/nonexistent.yaml"], "no such file"),
 ])
 def test_bad_input_of_every_command_is_one_line_and_exit_2(capsys, argv, message):
