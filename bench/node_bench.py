@@ -18,6 +18,10 @@ client:
    to give the lag from sending the target to receiving its trajectory. The node's own
    counters (~/stats) give the superseded (dropped) and stale targets.
 
+3. MoveIt's compute_ik against solve_ik (``--moveit-calls``, when moveit_msgs imports):
+   the same "near" targets and seeds, the two services called alternately, so that both
+   see the same machine load; the round trips' median and p99 of each.
+
 Results: bench/results/node_bench-<time>.json and .md (gitignored); progress on stderr.
 """
 import argparse
@@ -95,6 +99,54 @@ def service_bench(client, robot, calls, rng, label):
     summary["overhead_median_ms"] = float(np.median(np.array(rt) - np.array(
         [r[2] for r in rows])))
     return summary
+
+
+def moveit_bench(client, robot, calls, rng):
+    """compute_ik and solve_ik, alternately, on the same near targets and seeds."""
+    from moveit_msgs.srv import GetPositionIK
+    ik_cli = client.node.create_client(GetPositionIK, "compute_ik")
+    if not ik_cli.wait_for_service(timeout_sec=30.0):
+        raise RuntimeError("compute_ik is not served")
+    lo, hi = joint_range(robot)
+    times = {"solve_ik": [], "compute_ik": []}
+    ok = {"solve_ik": 0, "compute_ik": 0}
+    for k in range(calls):
+        q = rng.uniform(lo, hi)
+        seed = [float(v) for v in np.clip(q + rng.uniform(-0.1, 0.1, robot.n), lo, hi)]
+        target = pose_stamped(robot.fk(q))
+        solve = client.SolveIK.Request(target=target)
+        solve.seed.name, solve.seed.position = robot.joint_names, seed
+        moveit = GetPositionIK.Request()
+        moveit.ik_request.group_name = robot.name
+        moveit.ik_request.pose_stamped = target
+        moveit.ik_request.robot_state.joint_state.name = robot.joint_names
+        moveit.ik_request.robot_state.joint_state.position = seed
+        order = (("solve_ik", solve, None), ("compute_ik", moveit, ik_cli))
+        for name, request, cli in (order if k % 2 == 0 else order[::-1]):
+            t0 = time.perf_counter()
+            res = client.call(request, client=cli)
+            times[name].append((time.perf_counter() - t0) * 1e3)
+            if res is not None and (res.success if name == "solve_ik"
+                                    else res.error_code.val == 1):
+                ok[name] += 1
+        if (k + 1) % max(1, calls // 4) == 0:
+            progress(f"  {robot.name} compute_ik vs solve_ik: {k + 1}/{calls}, p99 "
+                     f"{np.percentile(times['compute_ik'], 99):.2f} / "
+                     f"{np.percentile(times['solve_ik'], 99):.2f} ms")
+    out = {name: dict(percentiles(t, "ms"), success_rate=ok[name] / calls)
+           for name, t in times.items()}
+    out["p99_difference_ms"] = out["compute_ik"]["p99_ms"] - out["solve_ik"]["p99_ms"]
+    out["median_difference_ms"] = out["compute_ik"]["median_ms"] - out["solve_ik"]["median_ms"]
+    client.node.destroy_client(ik_cli)
+    return out
+
+
+def have_moveit_msgs() -> bool:
+    try:
+        import moveit_msgs.srv  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def transport_baseline(client, calls):
@@ -189,6 +241,9 @@ def run_robot(name, args, domain):
         for label in ("near", "random"):
             progress(f"{robot.name}: service, {args.calls} {label} targets")
             out[f"service_{label}"] = service_bench(client, robot, args.calls, rng, label)
+        if args.moveit_calls > 0 and have_moveit_msgs():
+            progress(f"{robot.name}: compute_ik vs solve_ik, {args.moveit_calls} calls each")
+            out["moveit"] = moveit_bench(client, robot, args.moveit_calls, rng)
         if args.stream_seconds > 0:
             progress(f"{robot.name}: topic stream {args.rate:g} Hz for "
                      f"{args.stream_seconds:g} s")
@@ -218,6 +273,20 @@ def markdown(report):
                          f"| {s['median_ms']:.2f} | {s['p90_ms']:.2f} | {s['p99_ms']:.2f} "
                          f"| {s['max_ms']:.2f} | {s['solve_time']['median_ms']:.2f} "
                          f"| {s['overhead_median_ms']:.2f} |")
+    if any("moveit" in r for r in report["robots"]):
+        lines += ["", "## compute_ik (MoveIt's GetPositionIK) against solve_ik, alternately",
+                  "", "| robot | calls each | solve_ik median / p99 ms | compute_ik median / "
+                  "p99 ms | p99 difference ms | success solve_ik / compute_ik |",
+                  "|---|---|---|---|---|---|"]
+        for r in report["robots"]:
+            m = r.get("moveit")
+            if not m:
+                continue
+            a, b = m["solve_ik"], m["compute_ik"]
+            lines.append(f"| {r['robot']} | {a['n']} | {a['median_ms']:.2f} / {a['p99_ms']:.2f} "
+                         f"| {b['median_ms']:.2f} / {b['p99_ms']:.2f} "
+                         f"| {m['p99_difference_ms']:+.2f} | {100 * a['success_rate']:.1f} % / "
+                         f"{100 * b['success_rate']:.1f} % |")
     if any("stream" in r for r in report["robots"]):
         lines += ["", "## Topic stream (target_pose -> joint_trajectory)", "",
                   "| robot | rate | sent | trajectories | followed | lag median ms "
@@ -247,6 +316,8 @@ def main(argv=None):
     ap.add_argument("--warmup", type=int, default=50)
     ap.add_argument("--stream-seconds", type=float, default=30.0)
     ap.add_argument("--rate", type=float, default=100.0)
+    ap.add_argument("--moveit-calls", type=int, default=1000,
+                    help="compute_ik and solve_ik calls each (0: skip)")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)

@@ -26,7 +26,7 @@ class Pair:
         self.taken = []
         self.lock = threading.Lock()
 
-        def on_request(request, header):
+        def on_request(request, header, response=None):
             with self.lock:
                 self.taken.append((request, header))
             answer(self, request, header)

@@ -84,6 +84,10 @@ class LinkTable:
         links[robot.base_frame] = Link(robot.base_frame, BASE, np.eye(4))
         links[robot.tip_frame] = Link(robot.tip_frame, robot.n - 1, robot.tip)
         self.links = links
+        self.joint_names = robot.joint_names
+        self.joint_index = {name: i for i, name in enumerate(self.joint_names)}
+        self._tip_offsets = {name: np.linalg.solve(robot.tip, link.offset)
+                             for name, link in links.items() if link.frame == robot.n - 1}
 
     def __contains__(self, name: str) -> bool:
         return name in self.links
@@ -99,10 +103,7 @@ class LinkTable:
     def tip_offset(self, name: str) -> np.ndarray | None:
         """The 4x4 from the tip frame to the link when it moves rigidly with the tip (the
         tip itself: identity), else None."""
-        link = self.links.get(name)
-        if link is None or link.frame != self.robot.n - 1:
-            return None
-        return np.linalg.solve(self.robot.tip, link.offset)
+        return self._tip_offsets.get(name)
 
 
 def narrowed(robot: Robot, lower: np.ndarray, upper: np.ndarray) -> Robot:

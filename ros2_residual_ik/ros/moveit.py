@@ -82,8 +82,8 @@ class MoveItServices(Component):
         self.GetPositionIK, self.Codes, self.RobotState = GetPositionIK, Codes, RobotState
         qos = self._solve.service_qos()
         self._ik = DeferredService(self._node, GetPositionIK, "compute_ik", qos, self._group,
-                                   lambda request, header: self._solve.admit(
-                                       self, request, header))
+                                   lambda request, header, response=None:
+                                   self._solve.admit(self, request, header, response))
         self._keep(self._ik.service, active=True)
         self._fk = self._keep(self._node.create_service(
             GetPositionFK, "compute_fk", self._on_fk, callback_group=self._group,
@@ -194,7 +194,7 @@ class MoveItServices(Component):
             raise out.failure
         js = response.solution.joint_state
         js.header.stamp = self._clock.stamp()
-        js.name = robot.joint_names + [name for name, _ in others]
+        js.name = table.joint_names + [name for name, _ in others]
         js.position = out.q.tolist() + [value for _, value in others]
         response.error_code.val = SUCCESS
         response.error_code.message = out.message
@@ -259,7 +259,7 @@ class MoveItServices(Component):
             raise RequestError(INVALID_ROBOT_STATE, f"{what}.joint_state names a joint twice")
         if not all(math.isfinite(v) for v in positions):
             raise RequestError(INVALID_ROBOT_STATE, f"{what}.joint_state holds NaN or inf")
-        index = {name: i for i, name in enumerate(robot.joint_names)}
+        index = self.table(robot).joint_index
         given = {n: v for n, v in zip(names, positions, strict=True) if n in index}
         others = [(n, v) for n, v in zip(names, positions, strict=True) if n not in index]
         if len(given) == robot.n:

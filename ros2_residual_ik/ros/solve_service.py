@@ -76,7 +76,9 @@ class SolveOutcome:
 
 class DeferredService:
     """A service whose requests are answered later, from any thread. ``on_request(request,
-    header)`` gets every request taken; ``send(response, header)`` answers one."""
+    header, response=None)`` gets every request taken (with the response object the
+    executor made for it, when there is one, to fill); ``send(response, header)`` answers
+    one."""
 
     def __init__(self, node, srv_type, name: str, qos: QoSProfile, callback_group,
                  on_request: Callable, burst: int = TAKE_BURST):
@@ -102,7 +104,7 @@ class DeferredService:
         if request is None:          # not one of ours to defer
             self.send(response, header)
             return
-        self._on_request(request, header)
+        self._on_request(request, header, response)   # the executor's response, reused
         for _ in range(self._burst):
             try:
                 with self.service.handle:
@@ -185,19 +187,21 @@ class SolveService(Component):
         return self._in_service == 0
 
     # -- admission ------------------------------------------------------------------------
-    def _take(self, request, header) -> None:
-        self.admit(self, request, header)
+    def _take(self, request, header, response=None) -> None:
+        self.admit(self, request, header, response)
 
-    def admit(self, endpoint, request, header) -> None:
+    def admit(self, endpoint, request, header, response=None) -> None:
         """File a request of ``endpoint`` (this service, or another one sharing its queue
-        and workers, such as compute_ik) in the queue, or answer it busy at once. An
-        endpoint has ``response()``, ``serve(request, response)``, ``busy(response,
-        message)``, ``budget(request)``, ``send(response, header)`` and
-        ``answered(request, response)``."""
+        and workers, such as compute_ik) in the queue, or answer it busy at once; its
+        answer is filled into ``response`` (a new one when None). An endpoint has
+        ``response()``, ``serve(request, response)``, ``busy(response, message)``,
+        ``budget(request)``, ``send(response, header)`` and ``answered(request,
+        response)``."""
         self._counters.count("service_calls")
         with self._in_service_lock:
             self._in_service += 1
-        job = Job((endpoint, request, endpoint.response(), header))
+        job = Job((endpoint, request, endpoint.response() if response is None else response,
+                   header))
         refused = self.queue.submit(job)
         if refused is not None:
             self._reply(endpoint, self._busy(endpoint, job.payload[2], refused), header,
