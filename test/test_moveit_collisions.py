@@ -213,3 +213,55 @@ def test_what_the_world_cannot_hold_is_refused_and_changes_nothing(ur5):
     assert wait_for(lambda: ur5.node.collision_objects.refused == before + 3, 10.0)
     assert world_ids(ur5) == ["keep"]
     clear(ur5)
+
+
+def pymoveit2_ik_request(group, base_link, position, quat_xyzw, joint_state, stamp):
+    """GetPositionIK as pymoveit2 5.0.0's MoveIt2.compute_ik_async builds it (its source,
+    moveit2.py): group name, is_diff false, avoid_collisions true, the pose in its base
+    link stamped now, no ik_link_name, no timeout, the start (or current) joint state."""
+    from moveit_msgs.srv import GetPositionIK
+    req = GetPositionIK.Request()
+    req.ik_request.group_name = group
+    req.ik_request.robot_state.is_diff = False
+    req.ik_request.avoid_collisions = True
+    req.ik_request.pose_stamped.header.frame_id = base_link
+    req.ik_request.pose_stamped.header.stamp = stamp
+    p, o = req.ik_request.pose_stamped.pose.position, req.ik_request.pose_stamped.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in position)
+    o.x, o.y, o.z, o.w = (float(v) for v in quat_xyzw)
+    req.ik_request.robot_state.joint_state = joint_state
+    return req
+
+
+def test_pymoveit2s_compute_ik_and_fk_requests_get_collision_free_answers(ur5, reference):
+    """pymoveit2 does not import here (it needs all of moveit_msgs, its actions and
+    control_msgs); its two requests, built as its source builds them, get answers that
+    its get_compute_ik_result / get_compute_fk_result accept (error_code SUCCESS)."""
+    from moveit_msgs.srv import GetPositionFK
+    from sensor_msgs.msg import JointState
+
+    from ros2_residual_ik.model.transforms import matrix_to_pose
+    clear(ur5)
+    q = free_state(ur5, reference, 5)
+    T = reference.fk(q)
+    position, quaternion = matrix_to_pose(T)
+    stamp = ur5.client_node.get_clock().now().to_msg()
+    ur5.hold_state(q + 0.05)           # pymoveit2 sends its latest joint_states message
+    current = JointState(name=reference.joint_names + ["finger_joint"],
+                         position=[float(v) for v in q + 0.05] + [0.01])
+    res = ur5.moveit.ik(pymoveit2_ik_request("ur5_robot", ARM.base_link, position,
+                                             quaternion, current, stamp))
+    q_ik = assert_collision_free_success(ur5, reference, res, T)
+    assert res.solution.joint_state.name[-1] == "finger_joint"
+    fk = GetPositionFK.Request()
+    fk.header.frame_id, fk.header.stamp = ARM.base_link, stamp
+    fk.fk_link_names = [ARM.tip_link]
+    fk.robot_state.is_diff = False
+    fk.robot_state.joint_state = res.solution.joint_state
+    answer = ur5.moveit.fk(fk)
+    assert answer.error_code.val == E.SUCCESS, answer.error_code.message
+    p, o = answer.pose_stamped[0].pose.position, answer.pose_stamped[0].pose.orientation
+    from ros2_residual_ik.oracle import pose_matrix
+    dp, dr = pose_errors(reference.fk(q_ik), pose_matrix([p.x, p.y, p.z],
+                                                          [o.x, o.y, o.z, o.w]))
+    assert dp < 1e-9 and dr < 1e-9
