@@ -291,3 +291,92 @@ def _translation(p):
     T = np.eye(4)
     T[:3, 3] = p
     return T
+
+
+@pytest.mark.parametrize("padding", [0.0, 0.02])
+def test_the_broadphase_misses_no_pair(padding):
+    """CollisionChecker.contact culls pairs by bounding boxes first; on random states,
+    with padding and a world of boxes, it finds a collision whenever checking every pair
+    one by one does, and the pair it names is closer than the padding (coal's distance)."""
+    import pinocchio as pin
+    robot = load_with_srdf("panda", **{"collision.padding": padding})
+    world = robot.collision.world
+    for k, xyz in enumerate(([0.5, 0.0, 0.3], [0.0, 0.5, 0.5], [-0.4, -0.3, 0.2])):
+        world.add(collision.obstacle(f"b{k}", collision.Box((0.1, 0.2, 0.1)),
+                                     _translation(xyz)))
+    checker = robot.collision.checker()
+    checker.contact(robot.mid)
+    geometry = checker._geometry
+    gdata = pin.GeometryData(geometry)
+    for request in gdata.collisionRequests:
+        request.security_margin = padding
+    data = robot.collision.model.createData()
+    index = {}
+    for k, p in enumerate(geometry.collisionPairs):
+        index.setdefault((checker._names[p.first], checker._names[p.second]), []).append(k)
+    rng = np.random.default_rng(23)
+    hits = 0
+    for _ in range(400):
+        q = robot.random_q(rng)
+        c = checker.contact(q)
+        plain = pin.computeCollisions(robot.collision.model, data, geometry, gdata,
+                                      robot.collision.configuration(q), True)
+        assert c is not None or not plain, q
+        if c is not None:
+            hits += 1
+            closest = min(pin.computeDistance(geometry, gdata, k).min_distance
+                          for k in index[(c.first, c.second)])
+            assert closest <= padding + 1e-6, (q, c, closest)
+    assert 20 < hits < 400
+
+
+def test_the_shipped_panda_capsules_hold_the_urdf_meshes(panda):
+    """config/panda.yaml's capsules (scripts/fit_capsules.py) hold example-robot-data's
+    panda meshes: a state the mesh check finds in collision, the capsules find in
+    collision too; and the mid-limit and home states are free."""
+    import os
+
+    from bench.common import home
+    robot = load_robot(os.path.join(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__))), "config", "panda.yaml"))
+    checker = robot.collision.checker()
+    assert checker.contact(robot.mid) is None and checker.contact(home(robot)) is None
+    ready = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+    assert checker.contact(ready) is None
+    rng = np.random.default_rng(29)
+    mesh_hits = 0
+    for _ in range(300):
+        q = robot.random_q(rng)
+        if mesh_contact(panda, q):
+            mesh_hits += 1
+            assert checker.contact(q) is not None, q
+    assert mesh_hits >= 5
+
+
+def test_a_robot_file_disables_pairs_and_names_bodies_on_one_link_frame():
+    from ros2_residual_ik.model.config import find_robot_config
+    robot = load_robot(find_robot_config("panda"))
+    pairs = {frozenset(p) for p in robot.collision.pairs}
+    # the SRDF's pairs, in the file's collision.disabled_pairs, are not checked ...
+    assert frozenset(("panda_link5", "panda_link7")) not in pairs
+    assert frozenset(("panda_hand", "panda_link5")) not in pairs
+    # ... the others are, with the hand and fingers as bodies of their own on link 7
+    assert frozenset(("panda_leftfinger", "panda_link5")) in pairs
+    assert robot.collision.checker().contact(robot.mid) is None
+    params = {"collision.capsules.j2": [0, 0, 0, 0.5, 0, 0, 0.04],
+              "collision.capsules.j3.tool": [0, 0, 0, 0.5, 0, 0, 0.04],
+              "collision.capsules.base_link": [0, 0, 0, 0, 0, 0.15, 0.06]}
+    model = robot_from_parameters(_dh_params(**params)).collision
+    assert {frozenset(p) for p in model.pairs} == {frozenset(("base_link", "j2")),
+                                                    frozenset(("base_link", "tool"))}
+    model = robot_from_parameters(_dh_params(**params, **{
+        "collision.disabled_pairs": ["tool", "base_link"]})).collision
+    assert {frozenset(p) for p in model.pairs} == {frozenset(("base_link", "j2"))}
+    for bad, match in ((["tool"], "two by two"), (["tool", "elbow"], "no link 'elbow'"),
+                       ([1, 2], "two by two")):
+        with pytest.raises(ConfigError, match=match):
+            assert robot_from_parameters(_dh_params(**params, **{
+                "collision.disabled_pairs": bad})).collision is None
+    with pytest.raises(ConfigError, match="no link frame 'j9'"):
+        assert robot_from_parameters(_dh_params(**{
+            "collision.capsules.j9.x": [0] * 6 + [1]})).collision is None

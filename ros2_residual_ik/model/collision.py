@@ -289,14 +289,26 @@ class CollisionModel:
     def configuration(self, q) -> np.ndarray:
         """pinocchio's configuration for the chain's joint values ``q``; the joints off
         the chain (fingers) at their neutral values."""
-        pin = _pin()
-        qp = pin.neutral(self.model)
-        for i, (idx, nq) in enumerate(self.q_index):
-            v = q[i] + self.offsets[i]
-            if nq == 1:
-                qp[idx] = v
-            else:          # a continuous joint: (cos, sin)
-                qp[idx], qp[idx + 1] = math.cos(v), math.sin(v)
+        maps = self.__dict__.get("_q_maps")
+        if maps is None:      # once: index arrays instead of a loop per call
+            one = np.array([nq == 1 for _, nq in self.q_index], dtype=bool)
+            idx = np.array([i for i, _ in self.q_index], dtype=np.int64).reshape(-1)
+            # the common chain: revolute/prismatic joints at consecutive indices
+            block = slice(int(idx[0]), int(idx[0]) + len(idx)) if one.all() and len(idx) \
+                and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))) else None
+            maps = self._q_maps = (_pin().neutral(self.model), block, bool(
+                np.any(self.offsets)), one, idx[one], ~one, idx[~one])
+        neutral, block, offset, one, at_one, two, at_two = maps
+        qp = neutral.copy()
+        if block is not None:
+            qp[block] = q
+            if offset:
+                qp[block] += self.offsets
+            return qp
+        v = np.asarray(q, dtype=float).reshape(-1) + self.offsets
+        qp[at_one] = v[one]
+        qp[at_two] = np.cos(v[two])     # continuous joints: (cos, sin)
+        qp[at_two + 1] = np.sin(v[two])
         return qp
 
     def _reach(self, robot):
@@ -319,6 +331,24 @@ class CollisionModel:
 
     def checker(self) -> CollisionChecker:
         return CollisionChecker(self)
+
+    def disable_pairs(self, pairs) -> None:
+        """Leave the link pairs ``pairs`` [(a, b), ...] out of the checks (a robot file's
+        collision.disabled_pairs, as an SRDF's disable_collisions). Call before making
+        checkers. An unknown link name is a ConfigError."""
+        if not pairs:
+            return
+        known = set(self.links)
+        for a, b in pairs:
+            for name in (a, b):
+                if name not in known:
+                    raise ConfigError(f"no link {name!r} with collision geometry (known: "
+                                      f"{', '.join(sorted(known))})",
+                                      "collision.disabled_pairs")
+        drop = {frozenset(p) for p in pairs}
+        keep = [p for p in self.geometry.collisionPairs
+                if frozenset((self.links[p.first], self.links[p.second])) not in drop]
+        _set_pairs(self.geometry, keep)
 
     def link_spheres(self, q, links) -> list[tuple[np.ndarray, float]]:
         """(centre in the base frame, radius) of a sphere around each named link's
@@ -401,9 +431,11 @@ class CollisionModel:
     @classmethod
     def from_capsules(cls, robot, capsules: dict, padding: float = 0.0,
                       source: str = "") -> CollisionModel | None:
-        """From capsules per link: ``{link: [x0, y0, z0, x1, y1, z1, radius, ...]}``, a
-        segment and a radius (7 numbers per capsule) in that link's frame. The links are
-        the base frame's name and the joint names (the link a joint moves)."""
+        """From capsules per link: ``{name: [x0, y0, z0, x1, y1, z1, radius, ...]}``, a
+        segment and a radius (7 numbers per capsule) in a link frame: the base frame's
+        name or a joint's name (the link that joint moves). ``<frame>.<link>`` names a
+        body of its own on that frame (a hand on the last link), for disabled pairs and
+        for what a contact reports."""
         pin = _pin()
         import coal
         if not capsules:
@@ -419,12 +451,14 @@ class CollisionModel:
         frames.update({name: i + 1 for i, name in enumerate(robot.joint_names)})
         geometry = pin.GeometryModel()
         links = []
-        for link, values in capsules.items():
-            key = f"collision.capsules.{link}"
-            if link not in frames:
-                raise ConfigError(f"no link {link!r}; capsules attach to the base frame "
-                                  f"{robot.base_frame!r} or a joint's link "
-                                  f"{robot.joint_names}", key)
+        for name, values in capsules.items():
+            key = f"collision.capsules.{name}"
+            frame, _, label = name.partition(".")
+            link = label or frame
+            if frame not in frames:
+                raise ConfigError(f"no link frame {frame!r}; capsules attach to the base "
+                                  f"frame {robot.base_frame!r} or a joint's link "
+                                  f"{robot.joint_names} (as <frame> or <frame>.<link>)", key)
             try:
                 v = np.asarray(values, dtype=float).reshape(-1)
             except (TypeError, ValueError) as exc:
@@ -437,13 +471,19 @@ class CollisionModel:
                 if r <= 0:
                     raise ConfigError(f"capsule {k}: the radius must be > 0", key)
                 placement, length = _segment_placement(a, b)
-                g = pin.GeometryObject(f"{link}_{k}", frames[link], pin.SE3(placement),
+                g = pin.GeometryObject(f"{link}_{k}", frames[frame], pin.SE3(placement),
                                        coal.Capsule(r, length))
                 geometry.addGeometryObject(g)
                 links.append(link)
         geometry.addAllCollisionPairs()
-        order = [robot.base_frame] + robot.joint_names
-        adjacent = {frozenset(p) for p in zip(order, order[1:], strict=False)}
+        # bodies on consecutive link frames are adjacent (a joint between them)
+        order = {name: i for i, name in enumerate([robot.base_frame] + robot.joint_names)}
+        frame_of = {}
+        for name in capsules:
+            frame, _, label = name.partition(".")
+            frame_of[label or frame] = order[frame]
+        adjacent = {frozenset((a, b)) for a in frame_of for b in frame_of
+                    if a != b and abs(frame_of[a] - frame_of[b]) == 1}
         _drop_pairs(geometry, links, adjacent)
         self = cls(robot, model, geometry, links, [(i, 1) for i in range(robot.n)],
                    np.zeros(robot.n), pin.SE3.Identity(), padding, source=source)
@@ -570,6 +610,8 @@ class CollisionChecker:
         self._sync()
 
     def _sync(self):
+        if self.model.world.version == self._version:   # an int read: no lock needed
+            return
         version, items = self.model.world.snapshot()
         if version == self._version and self._geometry is not None:
             return
@@ -594,6 +636,9 @@ class CollisionChecker:
         if m.padding > 0:
             for request in gdata.collisionRequests:
                 request.security_margin = m.padding
+        # a broadphase (bounding boxes, padding included) culls the pairs far apart
+        self._manager = pin.BroadPhaseManager_NaiveCollisionManager(m.model, geometry,
+                                                                    gdata)
         self._geometry, self._gdata, self._names = geometry, gdata, names
         self._version = version
 
@@ -602,9 +647,11 @@ class CollisionChecker:
         self._sync()
         pin, m = self._pin, self.model
         qp = m.configuration(q)
-        if not pin.computeCollisions(m.model, self._data, self._geometry, self._gdata, qp,
-                                     True):
+        if not pin.computeCollisions(m.model, self._data, self._manager, qp, True):
             return None
+        # in collision (rare for a candidate): the pairs in order name the first one, at
+        # the placements the broadphase computed
+        pin.computeCollisions(self._geometry, self._gdata, True)
         for k, result in enumerate(self._gdata.collisionResults):
             if result.isCollision():
                 p = self._geometry.collisionPairs[k]
