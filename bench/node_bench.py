@@ -108,6 +108,9 @@ def moveit_bench(client, robot, calls, rng):
     if not ik_cli.wait_for_service(timeout_sec=30.0):
         raise RuntimeError("compute_ik is not served")
     lo, hi = joint_range(robot)
+    # the same work as solve_ik's default (the node checks collisions when the robot has
+    # geometry); avoid_collisions without geometry would be refused
+    avoid = robot.collision is not None
     times = {"solve_ik": [], "compute_ik": []}
     ok = {"solve_ik": 0, "compute_ik": 0}
     for k in range(calls):
@@ -119,6 +122,7 @@ def moveit_bench(client, robot, calls, rng):
         moveit = GetPositionIK.Request()
         moveit.ik_request.group_name = robot.name
         moveit.ik_request.pose_stamped = target
+        moveit.ik_request.avoid_collisions = avoid
         moveit.ik_request.robot_state.joint_state.name = robot.joint_names
         moveit.ik_request.robot_state.joint_state.position = seed
         order = (("solve_ik", solve, None), ("compute_ik", moveit, ik_cli))
