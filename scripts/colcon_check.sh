@@ -6,7 +6,8 @@
 #      colcon command of docs/colcon.md;
 #   3. from the install tree, outside the source tree: `residual-ik paper-example`, which
 #      finds the robot file through the ament index; then the installed residual_ik_node,
-#      called once with `residual-ik call`, its answer checked by FK.
+#      called once with `residual-ik call`, its answer checked by FK; then its MoveIt
+#      services once each with `residual-ik compute-fk` and `compute-ik`.
 #
 #   scripts/colcon_check.sh        (KEEP=1 keeps the temporary workspace)
 set -euo pipefail
@@ -129,6 +130,36 @@ print(f"[colcon-check]   SUCCESS, position error {check.position_error:.1e} m, o
       f"error {check.orientation_error:.1e} rad, {len(d['trajectory']['points'])} "
       "trajectory points")
 EOF
+# MoveIt's services of the installed node (moveit_msgs from ws/src/moveit_msgs, or the
+# environment's): compute_fk of a state, then compute_ik back to that pose, checked by FK
+SEED="0.2172 0.3914 0.1651 0.4032 1.0723 -0.4137 0.0601"
+JOINTS=(joint1 joint2 joint3 joint4 joint5 joint6 joint7)
+"$BIN/residual-ik" compute-fk --links tool0 --seed "$SEED" --joint-names "${JOINTS[@]}" \
+    --json --wait 30 > "$WORK/fk.json" 2> "$WORK/fk.err" \
+  || { cat "$WORK/fk.err" "$WORK/node.log" >&2; fail "residual-ik compute-fk"; }
+TARGET=$(python -c 'import json, sys; p = json.load(open(sys.argv[1]))["poses"][0]
+print(" ".join(repr(v) for v in p["position"] + p["quaternion"]))' "$WORK/fk.json")
+"$BIN/residual-ik" compute-ik --group seed_7dof --target "$TARGET" --timeout 0.2 --json \
+    --seed "0 0 0 0 0 0 0" --joint-names "${JOINTS[@]}" --wait 30 > "$WORK/ik.json" 2> "$WORK/ik.err" \
+  || { cat "$WORK/ik.err" "$WORK/ik.json" "$WORK/node.log" >&2; fail "residual-ik compute-ik"; }
+python - "$WORK/ik.json" "$TARGET" <<'EOF2' || { cat "$WORK/node.log" >&2; fail "compute_ik's answer"; }
+import json
+import sys
+
+import numpy as np
+
+from ros2_residual_ik.model.config import find_robot_config, load_robot
+from ros2_residual_ik.oracle import pose_errors, pose_matrix
+
+d = json.load(open(sys.argv[1]))
+assert d["error_code"]["name"] == "SUCCESS", d["error_code"]
+robot = load_robot(find_robot_config("seed_7dof"))
+q = np.array(d["solution"]["position"][:robot.n])
+v = [float(x) for x in sys.argv[2].split()]
+dp, dr = pose_errors(pose_matrix(v[:3], v[3:]), robot.fk(q))
+assert dp < 1e-5 and dr < 1e-5 and robot.within_limits(q), (dp, dr)
+print(f"[colcon-check]   compute_fk -> compute_ik: SUCCESS, position error {dp:.1e} m")
+EOF2
 # (a background job of a script ignores SIGINT; rclpy shuts down cleanly on SIGTERM too)
 kill -TERM "$NODE_PID"
 rc=0
