@@ -45,7 +45,6 @@ IK_CODES = {E.SUCCESS, E.NO_IK_SOLUTION, E.INVALID_GROUP_NAME, E.INVALID_LINK_NA
             E.GOAL_CONSTRAINTS_VIOLATED, E.GOAL_IN_COLLISION,
             E.COLLISION_CHECKING_UNAVAILABLE}
 FK_CODES = {E.SUCCESS, E.INVALID_LINK_NAME, E.INVALID_ROBOT_STATE, E.FRAME_TRANSFORM_FAILURE}
-SEEN = {"ik": set(), "fk": set()}       # the codes the fuzzed requests got
 
 special = st.sampled_from(SPECIAL_FLOATS)
 any_float = st.one_of(special, st.floats(allow_nan=True, allow_infinity=True),
@@ -181,7 +180,6 @@ def request_target(r):
 def test_every_compute_ik_answer_is_documented_and_true(node, request):
     response = node.moveit.serve(request, GetPositionIK.Response())
     code = response.error_code.val
-    SEEN["ik"].add(code)
     assert code in IK_CODES, (code, response.error_code.message)
     assert response.error_code.message or code == E.SUCCESS
     js = response.solution.joint_state
@@ -219,7 +217,6 @@ def test_every_compute_fk_answer_is_documented_and_true(node, request):
     node.joint_states.forget()      # no current state: an empty robot_state is refused
     response = node.moveit._on_fk(request, GetPositionFK.Response())
     code = response.error_code.val
-    SEEN["fk"].add(code)
     assert code in FK_CODES, (code, response.error_code.message)
     if code != E.SUCCESS:
         assert len(response.pose_stamped) == 0
@@ -238,11 +235,21 @@ def test_every_compute_fk_answer_is_documented_and_true(node, request):
         assert dp < 1e-9 and dr < 1e-9 and all(math.isfinite(v) for v in (p.x, p.y, p.z))
 
 
-def test_the_fuzzed_requests_reach_the_codes():
-    """The strategies are not all refused (or all solved): the two tests above saw a
-    SUCCESS and each kind of refusal."""
-    if not SEEN["ik"] or not SEEN["fk"]:
-        pytest.skip("needs the two property tests of this file to have run first")
+
+def test_the_fuzzed_requests_reach_the_codes(node):
+    """The properties above are not vacuous: the same strategies reach SUCCESS and each
+    refusal (a fixed draw of 300 requests each, so that the set does not depend on luck)."""
+    seen = {"ik": set(), "fk": set()}
+
+    @settings(max_examples=300, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(ik=ik_requests(), fk=fk_requests())
+    def run(ik, fk):
+        node.joint_states.forget()
+        seen["ik"].add(node.moveit.serve(ik, GetPositionIK.Response()).error_code.val)
+        seen["fk"].add(node.moveit._on_fk(fk, GetPositionFK.Response()).error_code.val)
+    run()
     assert {E.SUCCESS, E.INVALID_GROUP_NAME, E.INVALID_LINK_NAME, E.INVALID_ROBOT_STATE,
-            E.INVALID_GOAL_CONSTRAINTS, E.FRAME_TRANSFORM_FAILURE} <= SEEN["ik"], SEEN["ik"]
-    assert FK_CODES <= SEEN["fk"], SEEN["fk"]
+            E.INVALID_GOAL_CONSTRAINTS, E.FRAME_TRANSFORM_FAILURE} <= seen["ik"], seen["ik"]
+    assert FK_CODES <= seen["fk"], seen["fk"]
+    assert E.FAILURE not in seen["ik"] | seen["fk"]
