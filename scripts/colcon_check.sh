@@ -4,7 +4,8 @@
 #      standing in for /opt/ros/jazzy;
 #   2. a fresh copy of this repository in <tmp>/ws/src/ros2_residual_ik, built with the
 #      colcon command of docs/colcon.md;
-#   3. from the install tree, outside the source tree: `residual-ik paper-example`, which
+#   3. from the install tree, outside the source tree: the kernels that the build compiled
+#      into numba's cache there (setup.py's install step); `residual-ik paper-example`, which
 #      finds the robot file through the ament index; then the installed residual_ik_node,
 #      called once with `residual-ik call`, its answer checked by FK; then its MoveIt
 #      services once each with `residual-ik compute-fk` and `compute-ik`.
@@ -94,8 +95,27 @@ SHARE="$WS/install/ros2_residual_ik/share/ros2_residual_ik"
 export ROS_DOMAIN_ID=$((220 + $$ % 12)) ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 unset ROS_LOCALHOST_ONLY
 
+# The build's install step compiled the solver kernels into numba's cache in the install
+# tree (setup.py, InstallAndCompile), so the node and paper-example load them
+cached=0
+python - "$WS/install" <<'EOF' && cached=1
+import sys
+from pathlib import Path
+
+import ros2_residual_ik.ik.steps as steps
+
+assert Path(steps.__file__).resolve().is_relative_to(Path(sys.argv[1]).resolve()), steps.__file__
+assert any(Path(steps.__file__).parent.glob("__pycache__/steps.solve_attempt-*.nbc"))
+EOF
+if [[ $cached != 1 ]]; then
+  cat "$WS"/log/latest_build/ros2_residual_ik/stdout*.log >&2 || true
+  fail "the build did not compile the kernels into the install tree"
+fi
+say "  the build compiled the solver kernels in the install tree: $(grep -h 'solver kernels ready' \
+"$WS"/log/latest_build/ros2_residual_ik/stdout*.log | tail -n 1 | sed 's/^ *//')"
+
 t0=$SECONDS
-say "residual-ik paper-example from the install tree (compiles the kernels there)…"
+say "residual-ik paper-example from the install tree…"
 "$BIN/residual-ik" paper-example > "$WORK/paper.txt" 2>&1 || { cat "$WORK/paper.txt" >&2; fail "paper-example"; }
 grep -q "on $SHARE/config/seed_7dof.yaml" "$WORK/paper.txt" \
   || { cat "$WORK/paper.txt" >&2; fail "paper-example did not take the installed robot file"; }
@@ -166,5 +186,6 @@ rc=0
 wait "$NODE_PID" || rc=$?
 NODE_PID=""
 [[ $rc == 0 ]] || { cat "$WORK/node.log" >&2; fail "the node exited with $rc on SIGINT"; }
-say "  node served and stopped cleanly on SIGTERM ($((SECONDS - t0)) s)"
+say "  node served and stopped cleanly on SIGTERM ($((SECONDS - t0)) s; \
+$(grep -o 'solver ready in [0-9.]* s' "$WORK/node.log" | head -n 1))"
 say "done in $((SECONDS - start)) s"

@@ -13,6 +13,7 @@
 #      vendor/, byte for byte as upstream: vendor/UPSTREAM.json), each skipped when such a
 #      package already imports, then ros2_residual_ik_interfaces (SolveIK.srv,
 #      ApplyObstacles.srv, Obstacle.msg)
+#   7. the solver's kernels compiled into numba's cache (python -m ros2_residual_ik.ik.precompile)
 #
 # Environment: VENV (default <repo>/.venv), PYTHON (default python3.11),
 #              SETUP_FORCE=1 to redo every step.
@@ -147,5 +148,19 @@ build_vendored moveit_msgs \
   "from moveit_msgs.srv import GetPositionIK, GetPositionFK; GetPositionIK.Request()"
 build_interface ros2_residual_ik_interfaces "$ROOT/ros2_residual_ik_interfaces" \
   "from ros2_residual_ik_interfaces.srv import SolveIK, ApplyObstacles; from ros2_residual_ik_interfaces.msg import Obstacle; SolveIK.Request(); Obstacle()"
+
+# 7. the solver's kernels, compiled into numba's cache beside this tree's sources, so that
+#    the node and the tests load them (about a second) instead of compiling at their first
+#    start. Every run: a cached kernel is only loaded (a few seconds), and a changed source
+#    is compiled again (ik/kernel_cache.py drops what it invalidates).
+say "solver kernels (the first time on a machine and tree: compiled, 1-3 minutes)…"
+t0=$SECONDS
+if ! (cd "$ROOT" && PYTHONPATH="$ROOT${PYTHONPATH:+:$PYTHONPATH}" \
+      "$VENV/bin/python" -m ros2_residual_ik.ik.precompile --every 15 \
+        | while IFS= read -r line; do say "$line"; done); then   # each line as it comes
+  say "compiling the solver kernels FAILED" >&2
+  exit 1
+fi
+say "solver kernels: ready ($((SECONDS - t0)) s)"
 
 say "environment ready: $VENV"
