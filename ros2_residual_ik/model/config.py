@@ -11,6 +11,7 @@ import numpy as np
 import yaml
 
 from ..errors import ConfigError, EmptyChainError, closest, nearest
+from .links import rigid_links
 from .robot import Joint, Robot, dh_chain, joint_transform, xyz_rpy_transform
 from .settings import SETTING_NAMES
 from .urdf import complete, read_chain
@@ -35,6 +36,7 @@ NODE_KEYS = frozenset({
     "service.qos_depth", "service.workers", "service.queue_size", "service.max_queue_wait",
     "limits.max_frame_id_length", "limits.max_joint_state_length",
     "tf.enabled", "tf.cache_time", "tf.transform_tolerance",
+    "moveit.enabled", "moveit.group_name",
     "diagnostics.period", "diagnostics.hardware_id", "diagnostics.failure_ratio_warn",
     "diagnostics.teleop_lag_warn", "diagnostics.teleop_lag_error",
     "markers.enabled", "markers.scale",
@@ -312,6 +314,9 @@ def robot_from_parameters(params: dict, base_dir: str = ".") -> Robot:
     robot.collision_loader = collision_loader(params, robot, base_dir,
                                               text if kind == "urdf" else None,
                                               offsets if kind == "urdf" else None)
+    if kind == "urdf":   # the named links MoveIt's services may ask for (model/links.py)
+        robot.links = rigid_links(text, base_frame, robot.joint_names,
+                                  _transform(params, "base"))
     return robot
 
 
