@@ -7,7 +7,8 @@
 #   3. from the install tree, outside the source tree: the kernels that the build compiled
 #      into numba's cache there (setup.py's install step); `residual-ik paper-example`, which
 #      finds the robot file through the ament index; then the installed residual_ik_node,
-#      called once with `residual-ik call`, its answer checked by FK.
+#      called once with `residual-ik call`, its answer checked by FK; then its MoveIt
+#      services once each with `residual-ik compute-fk` and `compute-ik`.
 #
 #   scripts/colcon_check.sh        (KEEP=1 keeps the temporary workspace)
 set -euo pipefail
@@ -54,11 +55,21 @@ names=$(cd "$WS/src/ros2_residual_ik" && colcon list --names-only | sort | tr '\
   || fail "colcon list in the repository found: $names"
 t0=$SECONDS
 say "colcon build in $WS…"
-# PyPI has no tf2_msgs wheel, and a real Jazzy install has its own (rosdep brings
-# ros-jazzy-tf2-msgs), so vendor/tf2_msgs carries a COLCON_IGNORE. Here it stands in for
-# that package as a source checkout beside the project, ws/src/tf2_msgs.
-cp -r "$ROOT/vendor/tf2_msgs" "$WS/src/tf2_msgs"
-rm -f "$WS/src/tf2_msgs/COLCON_IGNORE"
+# PyPI has no tf2_msgs, object_recognition_msgs or moveit_msgs wheel, and a real Jazzy
+# install has its own (rosdep brings ros-jazzy-tf2-msgs, ros-jazzy-moveit-msgs), so the
+# folders in vendor/ carry a COLCON_IGNORE. Each one that does not import here stands in
+# for that package as a source checkout beside the project, ws/src/<name>, as
+# setup_env.sh builds them only where they do not import.
+expected=2
+for pkg in tf2_msgs object_recognition_msgs moveit_msgs; do
+  if python -c "import $pkg.msg" > /dev/null 2>&1; then
+    say "  $pkg: provided by the environment"
+    continue
+  fi
+  cp -r "$ROOT/vendor/$pkg" "$WS/src/$pkg"
+  rm -f "$WS/src/$pkg/COLCON_IGNORE"
+  expected=$((expected + 1))
+done
 # The command of docs/colcon.md
 if ! (cd "$WS" && AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" \
       colcon build --base-paths src src/ros2_residual_ik/ros2_residual_ik_interfaces \
@@ -67,7 +78,8 @@ if ! (cd "$WS" && AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" \
   KEEP=1
   fail "colcon build (log: $WORK/build.log)"
 fi
-grep -q "3 packages finished" "$WORK/build.log" || { cat "$WORK/build.log" >&2; fail "expected 3 packages"; }
+grep -q "$expected packages finished" "$WORK/build.log" \
+  || { cat "$WORK/build.log" >&2; fail "expected $expected packages"; }
 say "  $(grep 'packages finished' "$WORK/build.log") ($((SECONDS - t0)) s)"
 
 # 3. the install tree, as `source install/setup.bash` sets it up; commands run from $WORK,
@@ -138,6 +150,36 @@ print(f"[colcon-check]   SUCCESS, position error {check.position_error:.1e} m, o
       f"error {check.orientation_error:.1e} rad, {len(d['trajectory']['points'])} "
       "trajectory points")
 EOF
+# MoveIt's services of the installed node (moveit_msgs from ws/src/moveit_msgs, or the
+# environment's): compute_fk of a state, then compute_ik back to that pose, checked by FK
+SEED="0.2172 0.3914 0.1651 0.4032 1.0723 -0.4137 0.0601"
+JOINTS=(joint1 joint2 joint3 joint4 joint5 joint6 joint7)
+"$BIN/residual-ik" compute-fk --links tool0 --seed "$SEED" --joint-names "${JOINTS[@]}" \
+    --json --wait 30 > "$WORK/fk.json" 2> "$WORK/fk.err" \
+  || { cat "$WORK/fk.err" "$WORK/node.log" >&2; fail "residual-ik compute-fk"; }
+TARGET=$(python -c 'import json, sys; p = json.load(open(sys.argv[1]))["poses"][0]
+print(" ".join(repr(v) for v in p["position"] + p["quaternion"]))' "$WORK/fk.json")
+"$BIN/residual-ik" compute-ik --group seed_7dof --target "$TARGET" --timeout 0.2 --json \
+    --seed "0 0 0 0 0 0 0" --joint-names "${JOINTS[@]}" --wait 30 > "$WORK/ik.json" 2> "$WORK/ik.err" \
+  || { cat "$WORK/ik.err" "$WORK/ik.json" "$WORK/node.log" >&2; fail "residual-ik compute-ik"; }
+python - "$WORK/ik.json" "$TARGET" <<'EOF2' || { cat "$WORK/node.log" >&2; fail "compute_ik's answer"; }
+import json
+import sys
+
+import numpy as np
+
+from ros2_residual_ik.model.config import find_robot_config, load_robot
+from ros2_residual_ik.oracle import pose_errors, pose_matrix
+
+d = json.load(open(sys.argv[1]))
+assert d["error_code"]["name"] == "SUCCESS", d["error_code"]
+robot = load_robot(find_robot_config("seed_7dof"))
+q = np.array(d["solution"]["position"][:robot.n])
+v = [float(x) for x in sys.argv[2].split()]
+dp, dr = pose_errors(pose_matrix(v[:3], v[3:]), robot.fk(q))
+assert dp < 1e-5 and dr < 1e-5 and robot.within_limits(q), (dp, dr)
+print(f"[colcon-check]   compute_fk -> compute_ik: SUCCESS, position error {dp:.1e} m")
+EOF2
 # (a background job of a script ignores SIGINT; rclpy shuts down cleanly on SIGTERM too)
 kill -TERM "$NODE_PID"
 rc=0

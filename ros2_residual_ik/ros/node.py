@@ -5,12 +5,15 @@
 
 Interfaces (names relative to the node's namespace; docs/node.md has the details):
   service    solve_ik          ros2_residual_ik_interfaces/srv/SolveIK   SolveService
+  service    compute_ik        moveit_msgs/srv/GetPositionIK (same queue) MoveItServices
+  service    compute_fk        moveit_msgs/srv/GetPositionFK             MoveItServices
   subscribes joint_states      sensor_msgs/JointState                    JointStateMonitor
   subscribes target_pose       geometry_msgs/PoseStamped (latest wins)   TeleopFollower
   subscribes robot_description std_msgs/String, transient local          SolverSlot
   subscribes robot_description_semantic  (the SRDF), the same            SolverSlot
   subscribes ~/obstacles       ros2_residual_ik_interfaces/msg/Obstacle  ObstacleWorld
   service    ~/apply_obstacles ros2_residual_ik_interfaces/srv/ApplyObstacles
+  subscribes /collision_object moveit_msgs/CollisionObject               CollisionObjectInput
   publishes  joint_trajectory  trajectory_msgs/JointTrajectory           MotionCommander
   publishes  ~/stats, /diagnostics, ~/markers                            Health
   subscribes /tf, /tf_static   tf2_msgs/TFMessage (tf.enabled)           TargetFrames
@@ -37,10 +40,12 @@ from rclpy.signals import SignalHandlerOptions
 
 from ..errors import ConfigError, IKError, InvalidOptionError
 from . import parameters
+from .collision_objects import CollisionObjectInput
 from .guard import AnswerGuard
 from .health import Counters, Health
 from .joint_states import JointStateMonitor
 from .motion_commander import MotionCommander
+from .moveit import MoveItServices
 from .node_clock import NodeClock
 from .settings import node_settings, unknown_parameters
 from .solve_service import SolveService
@@ -95,15 +100,20 @@ class ResidualIKNode(Node):
         self.service = SolveService(self, self.clock, settings, self.slot, self.frames,
                                     self.commander, self.guard, self.health,
                                     MutuallyExclusiveCallbackGroup())
+        # MoveIt's compute_ik (on the service queue and workers above) and compute_fk
+        self.moveit = MoveItServices(self, self.clock, settings, self.slot, self.frames,
+                                     self.commander, self.service, self.counters,
+                                     MutuallyExclusiveCallbackGroup())
         self.teleop = TeleopFollower(self, self.clock, settings, self.slot, self.frames,
                                      self.commander, self.health)
         self.world = ObstacleWorld(self, self.slot, self.frames, self.counters, state_group)
+        self.collision_objects = CollisionObjectInput(self, settings, self.world, state_group)
         self.slot.on_install += [lambda solver: self.joint_states.set_joints(
             solver.robot.joint_names), self.commander.clear, self.world.adopt]
         # configured in this order, activated in it, and closed in the reverse
         self._inputs = [self.slot, self.joint_states, self.frames, self.guard,
-                        self.commander, self.health, self.world]
-        self._outputs = [self.health, self.service, self.teleop]
+                        self.commander, self.health, self.world, self.collision_objects]
+        self._outputs = [self.health, self.service, self.moveit, self.teleop]
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if not self.MANAGED:            # a managed node waits for configure and activate
             self._configure()
