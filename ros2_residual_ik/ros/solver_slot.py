@@ -97,8 +97,8 @@ class SolverSlot(Component):
                 self.logger.warning(f"collision model: {w.message}")
             if model is None:
                 options["avoid_collisions"] = False
-                if getattr(self, "_warned_no_geometry", None) is not robot:
-                    self._warned_no_geometry = robot
+                if not caught and getattr(self, "_warned_no_geometry", None) is not robot:
+                    self._warned_no_geometry = robot     # (a warning above said why)
                     self.logger.warning(f"{robot.name} has no collision geometry: answers "
                                         "and motions are not checked for collisions")
         try:
