@@ -293,9 +293,10 @@ class CollisionModel:
                 f"{len(self.geometry.collisionPairs)} pairs, padding={self.padding:g}, "
                 f"{len(self.world)} obstacles)")
 
-    def configuration(self, q) -> np.ndarray:
+    def configuration(self, q, out: np.ndarray | None = None) -> np.ndarray:
         """pinocchio's configuration for the chain's joint values ``q``; the joints off
-        the chain (fingers) at their neutral values."""
+        the chain (fingers) at their neutral values. ``out``: a vector this call fills
+        (a checker's own, so no new array per check)."""
         maps = self.__dict__.get("_q_maps")
         if maps is None:      # once: index arrays instead of a loop per call
             one = np.array([nq == 1 for _, nq in self.q_index], dtype=bool)
@@ -306,6 +307,12 @@ class CollisionModel:
             maps = self._q_maps = (_pin().neutral(self.model), block, bool(
                 np.any(self.offsets)), one, idx[one], ~one, idx[~one])
         neutral, block, offset, one, at_one, two, at_two = maps
+        if out is not None and block is not None:
+            if offset:
+                np.add(q, self.offsets, out=out[block])
+            else:
+                out[block] = q
+            return out                  # the joints off the chain stay neutral in it
         qp = neutral.copy()
         if block is not None:
             qp[block] = q
@@ -621,6 +628,7 @@ class CollisionChecker:
         self._gdata = None
         self._names = None
         self._pin = pin
+        self._q = pin.neutral(model.model)     # this checker's configuration vector
         self._sync()
 
     def _sync(self):
@@ -667,7 +675,7 @@ class CollisionChecker:
         """The first pair in collision at the chain's joint values ``q``, or None."""
         self._sync()
         pin, m = self._pin, self.model
-        qp = m.configuration(q)
+        qp = m.configuration(q, self._q)
         if not pin.computeCollisions(m.model, self._data, self._manager, qp, True):
             return None
         # in collision (rare for a candidate): the pairs in order name the first one, at
