@@ -635,3 +635,23 @@ def test_cli_compute_ik_and_compute_fk(ik, capsys):
     assert code == 2 and err.count("\n") == 1
     code, out, err = run_cli(capsys, "compute-fk", "--links", "tool0", "--seed", "0.1")
     assert code == 2 and "--joint-names" in err
+
+
+def test_compute_ik_answers_count_on_diagnostics(ik):
+    """compute_ik's answers go into the IK solver status beside solve_ik's, with their
+    codes and solve times."""
+    robot = ik.robot
+    T = goal(robot)
+    health = ik.node.health
+    with health._answers_lock:
+        before = len(health._answers)
+    res = ik.moveit.ik(ik_request(robot, T, seed=Q_HOME))
+    assert_ik_success(robot, res, T)
+    bad = ik.moveit.ik(ik_request(robot, T, seed=Q_HOME, group="no_such_group"))
+    assert bad.error_code.val == E.INVALID_GROUP_NAME
+
+    def counted():
+        with health._answers_lock:
+            new = list(health._answers)[before:]
+        return [c for c, _ in new] == [E.SUCCESS, E.INVALID_GROUP_NAME] and new[0][1] > 0
+    assert wait_for(counted, 5.0)

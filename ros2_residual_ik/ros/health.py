@@ -92,10 +92,15 @@ class Health(Component):
     # -- what the other components report --------------------------------------------------
     def answered(self, target, response) -> None:
         """A solve_ik answer was sent."""
+        self.record(target, int(response.error_code), float(response.solve_time),
+                    list(response.solution.position) or None)
+
+    def record(self, target, code: int, solve_time: float, q) -> None:
+        """An IK answer was sent (solve_ik or compute_ik): counted on /diagnostics and
+        drawn on ~/markers. ``q``: the robot's joints in its order, or None."""
         with self._answers_lock:
-            self._answers.append((int(response.error_code), float(response.solve_time)))
-        q = list(response.solution.position) or None
-        self._outcome = (target, q, int(response.error_code))
+            self._answers.append((int(code), float(solve_time)))
+        self._outcome = (target, q, int(code))
 
     def followed(self, target, q, code: int) -> None:
         """A teleop target was followed (or not, with ``code``)."""

@@ -13,6 +13,8 @@ serves everything else and says, once, why these two services are missing.
 from __future__ import annotations
 
 import math
+import threading
+import time
 
 import numpy as np
 
@@ -52,8 +54,11 @@ class MoveItServices(Component):
     """compute_ik and compute_fk (activate to deactivate)."""
 
     def __init__(self, node, clock, settings, slot, frames, commander, solve_service,
-                 counters, callback_group):
+                 counters, callback_group, health=None):
         super().__init__(node)
+        self._health = health
+        self._times: dict = {}          # id(response) -> its solve time, until answered
+        self._times_lock = threading.Lock()
         self._clock = clock
         self._settings = settings
         self._slot = slot
@@ -121,10 +126,23 @@ class MoveItServices(Component):
             (solver.settings.timeout if solver is not None else 0.0)
 
     def answered(self, request, response) -> None:
-        pass
+        """After the answer is out: counted on /diagnostics beside solve_ik's, and drawn
+        on ~/markers (the SolveIK codes are MoveIt's values)."""
+        with self._times_lock:
+            elapsed = self._times.pop(id(response), 0.0)
+        robot = self._slot.robot
+        if self._health is None or robot is None:
+            return
+        js = response.solution.joint_state
+        by_name = dict(zip(js.name, js.position, strict=False))
+        q = [by_name[n] for n in robot.joint_names] \
+            if all(n in by_name for n in robot.joint_names) else None
+        self._health.record(request.ik_request.pose_stamped, response.error_code.val,
+                            elapsed, q)
 
     def serve(self, request, response):
         """Fill ``response`` for ``request``; never raises."""
+        t0 = time.perf_counter()
         try:
             try:
                 self._answer(request.ik_request, response)
@@ -143,6 +161,10 @@ class MoveItServices(Component):
         self._counters.count("service_answered")
         if response.error_code.val == SUCCESS:
             self._counters.count("service_succeeded")
+        with self._times_lock:
+            if len(self._times) > 10_000:      # answers never sent (a shutdown)
+                self._times.clear()
+            self._times[id(response)] = time.perf_counter() - t0
         return response
 
     def _answer(self, ik, response) -> None:

@@ -103,7 +103,7 @@ class ResidualIKNode(Node):
         # MoveIt's compute_ik (on the service queue and workers above) and compute_fk
         self.moveit = MoveItServices(self, self.clock, settings, self.slot, self.frames,
                                      self.commander, self.service, self.counters,
-                                     MutuallyExclusiveCallbackGroup())
+                                     MutuallyExclusiveCallbackGroup(), self.health)
         self.teleop = TeleopFollower(self, self.clock, settings, self.slot, self.frames,
                                      self.commander, self.health)
         self.world = ObstacleWorld(self, self.slot, self.frames, self.counters, state_group)
