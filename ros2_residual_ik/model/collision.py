@@ -247,7 +247,8 @@ class CollisionModel:
 
     ``padding`` [m] is added to every check: two bodies closer than it collide.
     ``motion_step`` [m] bounds how far any point of the arm moves between two states a
-    motion check samples (``motion_samples``)."""
+    motion check takes (planning.first_collision; ``motion_samples`` for a straight
+    joint path)."""
 
     def __init__(self, robot, model, geometry, links, q_index, offsets, base_placement,
                  padding=0.0, motion_step=None, source=""):
@@ -366,10 +367,7 @@ class CollisionModel:
                     raise ConfigError(f"no link {name!r} with collision geometry (known: "
                                       f"{', '.join(sorted(known))})",
                                       "collision.disabled_pairs")
-        drop = {frozenset(p) for p in pairs}
-        keep = [p for p in self.geometry.collisionPairs
-                if frozenset((self.links[p.first], self.links[p.second])) not in drop]
-        _set_pairs(self.geometry, keep)
+        _drop_link_pairs(self.geometry, self.links, {frozenset(p) for p in pairs})
 
     def link_spheres(self, q, links) -> list[tuple[np.ndarray, float]]:
         """(centre in the base frame, radius) of a sphere around each named link's
@@ -431,7 +429,7 @@ class CollisionModel:
         adjacent = _urdf_adjacent_links(urdf_xml)
         _drop_pairs(geometry, links, adjacent)
         if srdf:
-            _drop_srdf_pairs(geometry, links, srdf)
+            _drop_link_pairs(geometry, links, disabled_pairs(srdf))
         q_index = []
         for name in robot.joint_names:
             if not model.existJointName(name):
@@ -580,20 +578,10 @@ def disabled_pairs(srdf: str) -> set:
             for e in root.iter("disable_collisions")}
 
 
-def _drop_srdf_pairs(geometry, links, srdf):
-    disabled = disabled_pairs(srdf)
-    keep = [p for p in geometry.collisionPairs
-            if frozenset((links[p.first], links[p.second])) not in disabled]
-    _set_pairs(geometry, keep)
-
-
-def with_srdf(model: CollisionModel, srdf: str) -> CollisionModel:
-    """The same model with an SRDF's disabled pairs dropped too (keeps the world)."""
-    import copy
-    new = copy.copy(model)
-    new.geometry = model.geometry.copy()
-    _drop_srdf_pairs(new.geometry, model.links, srdf)
-    return new
+def _drop_link_pairs(geometry, links, drop: set) -> None:
+    """Remove the pairs whose two link names make a set of ``drop``."""
+    _set_pairs(geometry, [p for p in geometry.collisionPairs
+                          if frozenset((links[p.first], links[p.second])) not in drop])
 
 
 def package_dirs(extra=()) -> list[str]:
@@ -602,8 +590,7 @@ def package_dirs(extra=()) -> list[str]:
     Python's prefix (where PyPI packages such as example-robot-data put theirs)."""
     import sys
     dirs = [str(d) for d in extra if d]
-    for var in ("ROS_PACKAGE_PATH",):
-        dirs += [d for d in os.environ.get(var, "").split(os.pathsep) if d]
+    dirs += [d for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
     for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
         if prefix:
             dirs.append(os.path.join(prefix, "share"))
@@ -663,7 +650,7 @@ class CollisionChecker:
                                                  dtype=bool)])
         firsts = np.array([p.first for p in geometry.collisionPairs], dtype=np.int64)
         seconds = np.array([p.second for p in geometry.collisionPairs], dtype=np.int64)
-        self.pair_rates = (moved[firsts] ^ moved[seconds]) * m._factor \
+        self._pair_rates = (moved[firsts] ^ moved[seconds]) * m._factor \
             if len(firsts) else np.zeros((0, m.n))
         # a broadphase (bounding boxes, padding included) culls the pairs far apart
         self._manager = pin.BroadPhaseManager_NaiveCollisionManager(m.model, geometry,
@@ -687,6 +674,14 @@ class CollisionChecker:
                 return Contact(self._names[p.first], self._names[p.second])
         return Contact("?", "?")    # not reached: computeCollisions found one
 
+    @property
+    def pair_rates(self) -> np.ndarray:
+        """(pairs, joints): per checked pair (the world's included), how fast its two
+        bodies may approach per unit of |dq_i| (the joints that move one and not the
+        other, times their reach)."""
+        self._sync()
+        return self._pair_rates
+
     def clearances(self, q) -> tuple[np.ndarray, Contact]:
         """(per checked pair, its distance [m] at ``q`` minus the padding; the pair of the
         smallest): <= 0 is a collision. On convex hulls, so lower bounds of the meshes'
@@ -699,18 +694,6 @@ class CollisionChecker:
                         len(self._geometry.collisionPairs)) - m.padding
         p = self._geometry.collisionPairs[k]
         return d, Contact(self._names[p.first], self._names[p.second])
-
-    def in_collision(self, q) -> bool:
-        return self.contact(q) is not None
-
-    def first_contact_along(self, states) -> tuple[int, Contact] | None:
-        """(index, Contact) of the first state in collision among ``states`` (k, n), or
-        None."""
-        for k, q in enumerate(states):
-            c = self.contact(q)
-            if c is not None:
-                return k, c
-        return None
 
     def first_contact_between(self, q_from, q_to) -> tuple[float, Contact] | None:
         """(fraction of the way, Contact) of the first collision on the straight joint

@@ -223,8 +223,7 @@ def first_collision(trajectory: Trajectory, checker, start: float = 0.0,
         trajectory.times[trajectory.times > start]]))
     model = checker.model
     states = trajectory.positions_at(times)
-    checker.clearances(states[0])               # brings the checker's pairs up to date
-    rates = checker.pair_rates                  # (pairs, joints)
+    rates = checker.pair_rates                  # (pairs, joints), the world's up to date
     moves = np.abs(np.diff(states, axis=0))     # (segments, joints)
     # per pair, how much it may have approached from the start to each state
     closing = np.vstack([np.zeros((1, len(rates))), np.cumsum(moves @ rates.T, axis=0)])
