@@ -330,6 +330,20 @@ def wait_for_service(client, service: str, wait: float) -> bool:
                   "on a machine for the first time compiles its kernels first, about a "
                   "minute)", file=sys.stderr, flush=True)
 
+def await_response(ros, future, service: str, budget: float):
+    """The response of ``future`` (a service call), spinning ``ros`` up to ``budget`` s;
+    ClientError EXIT_NO_RESPONSE when none came or the call failed."""
+    ros.executor.spin_until_future_complete(future, timeout_sec=budget)
+    if not future.done():
+        raise ClientError(f"no response from {service} within {budget:g} s",
+                          EXIT_NO_RESPONSE)
+    resp = future.result()
+    if resp is None:
+        raise ClientError(f"the call to {service} failed: {future.exception()}",
+                          EXIT_NO_RESPONSE)
+    return resp
+
+
 def run_call(args):
     fields = build_call_request(args)
     _import_ros(need_interfaces=True)
@@ -358,14 +372,7 @@ def run_call(args):
             ros.spin_for(0.3)
         future = client.call_async(_make_request(fields))
         budget = args.response_timeout + max(fields["timeout"], 0.0)
-        ros.executor.spin_until_future_complete(future, timeout_sec=budget)
-        if not future.done():
-            raise ClientError(f"no response from {args.service} within {budget:g} s",
-                              EXIT_NO_RESPONSE)
-        resp = future.result()
-        if resp is None:
-            raise ClientError(f"the call to {args.service} failed: {future.exception()}",
-                              EXIT_NO_RESPONSE)
+        resp = await_response(ros, future, args.service, budget)
         echo_topic = None
         if sub is not None and resp.success and fields["publish_trajectory"]:
             end = time.monotonic() + 3.0

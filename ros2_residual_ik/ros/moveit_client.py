@@ -10,7 +10,6 @@ import os
 
 from ..model.parsing import parse_joint_names, parse_numbers, parse_pose
 from .client import (
-    EXIT_NO_RESPONSE,
     EXIT_NO_SOLUTION,
     EXIT_OK,
     EXIT_ROS_MISSING,
@@ -19,6 +18,7 @@ from .client import (
     _drop_request,
     _import_ros,
     _Ros,
+    await_response,
     wait_for_service,
 )
 
@@ -148,15 +148,7 @@ def _call(service_type, service, request, wait, budget):
             raise ClientError(f"service {service} is not available after {wait:g} s "
                               "(is residual_ik_node or move_group running?)", EXIT_UNAVAILABLE)
         future = client.call_async(request)
-        ros.executor.spin_until_future_complete(future, timeout_sec=budget)
-        if not future.done():
-            raise ClientError(f"no response from {service} within {budget:g} s",
-                              EXIT_NO_RESPONSE)
-        resp = future.result()
-        if resp is None:
-            raise ClientError(f"the call to {service} failed: {future.exception()}",
-                              EXIT_NO_RESPONSE)
-        return resp
+        return await_response(ros, future, service, budget)
     finally:
         if future is not None and not future.done():
             _drop_request(client, future)
