@@ -34,6 +34,9 @@ class SolverSlot(Component):
         self._config_dirs = [Path(d) for d in config_dirs_]
         self._group = callback_group
         self._worker = threading.local()   # each service worker's own Solver
+        self._urdf = None                  # the last robot_description and SRDF received
+        self._srdf = None
+        self._warned_no_geometry = None    # the robot the no-geometry warning was for
 
     @property
     def robot(self) -> Robot | None:
@@ -97,7 +100,7 @@ class SolverSlot(Component):
                 self.logger.warning(f"collision model: {w.message}")
             if model is None:
                 options["avoid_collisions"] = False
-                if not caught and getattr(self, "_warned_no_geometry", None) is not robot:
+                if not caught and self._warned_no_geometry is not robot:
                     self._warned_no_geometry = robot     # (a warning above said why)
                     self.logger.warning(f"{robot.name} has no collision geometry: answers "
                                         "and motions are not checked for collisions")
@@ -148,7 +151,7 @@ class SolverSlot(Component):
         """The SRDF (as move_group's launch files publish it): its disabled collision
         pairs are left out of the collision checks from now on."""
         self._srdf = msg.data
-        if self.solver is None and not getattr(self, "_urdf", None) \
+        if self.solver is None and not self._urdf \
                 and not self._values().get("robot_description") \
                 and not self._values().get("urdf_path"):
             return        # the URDF comes later, and the SRDF with it
@@ -156,9 +159,9 @@ class SolverSlot(Component):
 
     def _rebuild(self, what: str) -> None:
         values = dict(self._values(), kinematics="urdf")
-        if getattr(self, "_urdf", None):
+        if self._urdf:
             values["robot_description"] = self._urdf
-        if getattr(self, "_srdf", None):
+        if self._srdf:
             values["robot_description_semantic"] = self._srdf
         try:
             solver = self.build(values)
