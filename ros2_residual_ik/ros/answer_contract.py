@@ -11,7 +11,6 @@ robustness tests and bench/robustness.py hold the node to these same rules.
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 
@@ -30,6 +29,7 @@ from .codes import (
     SUCCESS,
     TIMED_OUT,
 )
+from .diagnostics import collision_model
 from .guard import LIMIT_SLACK, RATE_SLACK, ROUNDING
 from .parameters import SPECS
 
@@ -54,9 +54,7 @@ class Context:
         self.robot = robot
         # collision checking: the robot's geometry (a checker of its own for the answers)
         # and the node's default (solver.avoid_collisions)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = robot.collision
+        model = collision_model(robot)
         self.checker = model.checker() if model is not None else None
         self.avoid_collisions = avoid_collisions
         # garbage on joint_states may leave a state outside the limits: a request without

@@ -143,7 +143,7 @@ def teleop_level(delta: dict, lag: float | None, t: Thresholds) -> tuple[bytes, 
     return OK, f"following: {solved} targets ({held} held), lag {lag_ms}"
 
 
-def _collision_model(robot):
+def collision_model(robot):
     """The robot's collision model (built here if nothing has yet; its warning is the
     solver slot's to log)."""
     if robot is None:
@@ -154,7 +154,7 @@ def _collision_model(robot):
 
 
 def collision_summary(robot) -> dict:
-    model = _collision_model(robot)
+    model = collision_model(robot)
     if model is None:
         return {"collision model": "none"}
     return {"collision model": f"{model.geometry.ngeoms} geometries, "
@@ -164,7 +164,7 @@ def collision_summary(robot) -> dict:
 
 
 def collision_level(robot, delta: dict) -> tuple[bytes, str]:
-    if _collision_model(robot) is None:
+    if collision_model(robot) is None:
         return OK, "no collision geometry: answers and motions are not checked"
     in_collision = delta.get("targets_in_collision", 0)
     refused = delta.get("motions_in_collision", 0)

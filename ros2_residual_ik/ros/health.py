@@ -183,7 +183,7 @@ class Health(Component):
     def _publish_collision_markers(self, robot, q, code, stamp) -> None:
         """The world's obstacles, and the pair in collision of a GOAL_IN_COLLISION
         answer (its colliding solution) in red."""
-        model = diagnostics._collision_model(robot)
+        model = diagnostics.collision_model(robot)
         if model is None:
             return
         contact = None
