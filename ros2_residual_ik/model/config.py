@@ -32,7 +32,7 @@ ROBOT_KEYS = frozenset({
 #: test_unknown_settings.py holds this to the node's table.
 NODE_KEYS = frozenset({
     "joint_state_timeout", "target_max_age", "max_request_timeout",
-    "teleop.approximate", "teleop.approximate_max_error",
+    "teleop.approximate", "teleop.approximate_max_error", "teleop.prediction",
     "service.qos_depth", "service.workers", "service.queue_size", "service.max_queue_wait",
     "limits.max_frame_id_length", "limits.max_joint_state_length",
     "tf.enabled", "tf.cache_time", "tf.transform_tolerance",

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Result, Ruckig
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError
 from ruckig import Trajectory as RuckigTrajectory
 from scipy.interpolate import CubicSpline
 
@@ -85,15 +85,20 @@ class MotionState:
         return not (np.any(self.velocity) or np.any(self.acceleration))
 
 
-def quintic(h, p0, v0, a0, p1, v1, a1, tau):
-    """(p, v, a) at ``tau`` in [0, h] of the quintic through (p0, v0, a0) at 0 and
-    (p1, v1, a1) at h, vectorised over joints: joint_trajectory_controller's spline."""
+def _quintic_terms(h, p0, v0, a0, p1, v1, a1):
+    """The quintic's coefficients of tau^3, tau^4 and tau^5."""
     x = p1 - p0 - v0 * h - 0.5 * a0 * h * h     # what the quintic terms must add at h
     y = v1 - v0 - a0 * h
     z = a1 - a0
-    c3 = (10 * x - 4 * y * h + 0.5 * z * h * h) / h ** 3
-    c4 = (-15 * x + 7 * y * h - z * h * h) / h ** 4
-    c5 = (6 * x - 3 * y * h + 0.5 * z * h * h) / h ** 5
+    return ((10 * x - 4 * y * h + 0.5 * z * h * h) / h ** 3,
+            (-15 * x + 7 * y * h - z * h * h) / h ** 4,
+            (6 * x - 3 * y * h + 0.5 * z * h * h) / h ** 5)
+
+
+def quintic(h, p0, v0, a0, p1, v1, a1, tau):
+    """(p, v, a) at ``tau`` in [0, h] of the quintic through (p0, v0, a0) at 0 and
+    (p1, v1, a1) at h, vectorised over joints: joint_trajectory_controller's spline."""
+    c3, c4, c5 = _quintic_terms(h, p0, v0, a0, p1, v1, a1)
     p = p0 + tau * (v0 + tau * (0.5 * a0 + tau * (c3 + tau * (c4 + tau * c5))))
     v = v0 + tau * (a0 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
     a = a0 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
@@ -212,9 +217,11 @@ def sample_times(duration: float, sample_period: float) -> np.ndarray:
 
 
 def _ruckig(start: MotionState, limits: MotionLimits, goal=None,
-            minimum_duration: float | None = None) -> RuckigTrajectory:
+            minimum_duration: float | None = None, goal_velocity=None,
+            goal_acceleration=None) -> RuckigTrajectory:
     """Ruckig's time-optimal, jerk-limited, synchronised motion from ``start`` to ``goal``
-    at rest (``goal`` None: to rest wherever the stop ends, Ruckig's velocity interface)."""
+    at rest, or moving at ``goal_velocity`` and ``goal_acceleration`` (``goal`` None: to
+    rest wherever the stop ends, Ruckig's velocity interface)."""
     n = start.position.size
     inp = InputParameter(n)
     inp.current_position = start.position.tolist()
@@ -225,15 +232,21 @@ def _ruckig(start: MotionState, limits: MotionLimits, goal=None,
         inp.target_position = start.position.tolist()
     else:
         inp.target_position = np.asarray(goal, dtype=float).tolist()
-    inp.target_velocity = [0.0] * n
-    inp.target_acceleration = [0.0] * n
+    inp.target_velocity = ([0.0] * n if goal_velocity is None
+                           else np.asarray(goal_velocity, dtype=float).tolist())
+    inp.target_acceleration = ([0.0] * n if goal_acceleration is None
+                               else np.asarray(goal_acceleration, dtype=float).tolist())
     inp.max_velocity = limits.velocity.tolist()
     inp.max_acceleration = limits.acceleration.tolist()
     inp.max_jerk = limits.jerk.tolist()
     if minimum_duration:
         inp.minimum_duration = float(minimum_duration)
     out = RuckigTrajectory(n)
-    result = Ruckig(n).calculate(inp, out)
+    try:
+        result = Ruckig(n).calculate(inp, out)
+    except RuckigError as exc:
+        raise TrajectoryError(f"Ruckig found no motion: {str(exc).strip().splitlines()[0]}") \
+            from None
     if result not in (Result.Working, Result.Finished):
         raise TrajectoryError(f"Ruckig found no motion ({result.name}) from "
                               f"{start.position.tolist()} to {goal}")
@@ -294,6 +307,123 @@ def joint_motion(start: MotionState, goal, limits: MotionLimits,
     out.velocities[-1] = 0.0
     out.accelerations[-1] = 0.0
     return out
+
+
+def follow_motion(start: MotionState, goal, goal_velocity, limits: MotionLimits,
+                  arrival: float | None = None, goal_acceleration=None) -> Trajectory:
+    """Motion from ``start`` that ends at rest on ``goal`` without stopping on the way
+    while a stream of goals moves on: it passes the point where the shortest stop onto
+    ``goal`` begins moving at ``goal_velocity`` and ``goal_acceleration`` (the stream's),
+    at ``arrival`` [s] or as soon after as the limits allow, then stops there. A newer
+    goal that takes over before ``arrival`` finds the motion still moving with the
+    stream. The approach is the controller's quintic where it keeps the limits, else
+    Ruckig's profile to that moving state; the stop is Ruckig's velocity interface.
+    ``goal_velocity`` and ``goal_acceleration`` within the limits; zero velocity:
+    ``joint_motion``."""
+    goal = np.asarray(goal, dtype=float).reshape(-1)
+    v = np.asarray(goal_velocity, dtype=float).reshape(-1)
+    acc = (np.zeros_like(v) if goal_acceleration is None
+           else np.asarray(goal_acceleration, dtype=float).reshape(-1))
+    if v.shape != goal.shape or acc.shape != goal.shape or not (
+            np.all(np.isfinite(v)) and np.all(np.isfinite(acc))):
+        raise TrajectoryError("goal_velocity and goal_acceleration must be finite, one "
+                              "per joint")
+    if np.any(np.abs(v) > limits.velocity) or np.any(np.abs(acc) > limits.acceleration):
+        raise TrajectoryError(f"goal_velocity {v.tolist()} or goal_acceleration "
+                              f"{acc.tolist()} exceeds the limits")
+    if not np.any(v):
+        return joint_motion(start, goal, limits, arrival)
+    stop = brake_motion(MotionState(np.zeros_like(v), v, acc), limits)
+    brake_at = goal - stop.positions[-1]
+    if not (np.all(np.isfinite(start.position)) and np.all(np.isfinite(start.velocity))
+            and np.all(np.isfinite(start.acceleration)) and np.all(np.isfinite(goal))):
+        raise TrajectoryError("start and goal must be finite")
+    approach = None
+    if arrival is not None and arrival >= MIN_APPROACH:
+        approach = _quintic_approach(start, brake_at, v, acc, arrival, limits)
+    if approach is None:
+        traj = _ruckig(start, limits, brake_at, arrival, goal_velocity=v,
+                       goal_acceleration=acc)
+        approach = _knots(traj, _phase_boundaries(traj, goal.size))
+    approach.velocities[-1] = v
+    approach.accelerations[-1] = acc
+    approach.positions[-1] = brake_at
+    stop.positions += brake_at
+    return approach.then(stop)
+
+
+# [s] an approach at least this long is the controller's own quintic where it keeps
+# the limits; shorter ones are Ruckig's time-optimal profile
+MIN_APPROACH = 0.004
+# The quintic approach keeps this share of each limit: its extremes are found on a
+# sampling of it.
+QUINTIC_MARGIN = 0.95
+
+
+def _quintic_approach(start: MotionState, position, velocity, acceleration,
+                      duration: float, limits: MotionLimits) -> Trajectory | None:
+    """The quintic from ``start`` to (``position``, ``velocity``, ``acceleration``)
+    over ``duration``: the smoothest way there, with no jerk-limit pulses (Ruckig's
+    time-optimal profiles correct even a tiny difference with a pulse at the full jerk
+    limit). Knots at most MAX_SEGMENT apart on it, so the controller's quintics between
+    them are the same curve. None where it would exceed QUINTIC_MARGIN of a limit."""
+    h = float(on_nanoseconds(duration))
+    p0, v0, a0 = start.position, start.velocity, start.acceleration
+    times = on_nanoseconds(np.linspace(0.0, h, int(np.ceil(h / MAX_SEGMENT)) + 1))
+    states = [MotionState(*quintic(h, p0, v0, a0, position, velocity, acceleration, t))
+              for t in times]
+    out = _from_states(times, states)
+    out.positions[0], out.velocities[0], out.accelerations[0] = p0, v0, a0
+    return out if keeps_limits(out, limits, QUINTIC_MARGIN) else None
+
+
+def keeps_limits(trajectory: Trajectory, limits: MotionLimits, share: float = 1.0,
+                 samples: int = 33) -> bool:
+    """Every segment's quintic (the controller's spline) keeps ``share`` of each limit on
+    |velocity|, |acceleration| and |jerk|, on ``samples`` points per segment; segments
+    under TINY_SEGMENT by their constant jerk (as ``Trajectory.at`` reads them)."""
+    T = trajectory.times
+    if len(T) < 2:
+        return True
+    P, V, A = trajectory.positions, trajectory.velocities, trajectory.accelerations
+    if not (np.all(np.abs(V) <= share * limits.velocity)
+            and np.all(np.abs(A) <= share * limits.acceleration)):
+        return False
+    h = np.diff(T)
+    tiny = h < TINY_SEGMENT
+    if np.any(tiny):
+        jerk = np.abs(A[1:][tiny] - A[:-1][tiny]) / np.maximum(h[tiny], 1e-15)[:, None]
+        if np.any(jerk > share * limits.jerk):
+            return False
+    k = np.flatnonzero(~tiny)
+    return _segments_keep(h[k][:, None, None], P[k], V[k], A[k], P[k + 1], V[k + 1],
+                          A[k + 1], limits, share, samples)
+
+
+def _segments_keep(h, p0, v0, a0, p1, v1, a1, limits, share, samples) -> bool:
+    """keeps_limits on the quintics through (p0, v0, a0) and (p1, v1, a1) over h
+    (segments, 1, 1)."""
+    c3, c4, c5 = _quintic_terms(h[:, :, 0], p0, v0, a0, p1, v1, a1)
+    c3, c4, c5 = c3[:, None, :], c4[:, None, :], c5[:, None, :]
+    tau = np.linspace(0.0, 1.0, samples)[None, :, None] * h
+    v0, a0 = v0[:, None, :], a0[:, None, :]
+    v = v0 + tau * (a0 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
+    a = a0 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
+    j = 6 * c3 + tau * (24 * c4 + tau * 60 * c5)
+    return bool(np.all(np.abs(v) <= share * limits.velocity)
+                and np.all(np.abs(a) <= share * limits.acceleration)
+                and np.all(np.abs(j) <= share * limits.jerk))
+
+
+def stop_displacement(velocity, acceleration, limits: MotionLimits) -> np.ndarray:
+    """How far each joint moves in the shortest jerk-limited stop from ``velocity`` and
+    ``acceleration`` (``brake_motion``'s end, without its knots)."""
+    v = np.asarray(velocity, dtype=float)
+    z = np.zeros_like(v)
+    if not (np.any(v) or np.any(acceleration)):
+        return z
+    traj = _ruckig(MotionState(z, v, np.asarray(acceleration, dtype=float)), limits)
+    return np.asarray(traj.at_time(traj.duration)[0], dtype=float)
 
 
 def brake_motion(start: MotionState, limits: MotionLimits) -> Trajectory:

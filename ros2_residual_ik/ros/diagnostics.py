@@ -206,7 +206,8 @@ class Reporter:
     TELEOP_COUNTERS = ("targets_received", "targets_solved", "targets_superseded",
                        "targets_stale", "targets_failed", "targets_in_collision",
                        "motions_in_collision", "targets_held", "targets_far",
-                       "targets_far_refused", "targets_branch_jump")
+                       "targets_far_refused", "targets_branch_jump", "targets_along_stream",
+                       "targets_joining_stream")
 
     def __init__(self, node_name: str):
         self.prefix = node_name.lstrip("/")
@@ -249,6 +250,8 @@ class Reporter:
             "held (nothing published) in period": delta["targets_held"],
             "far, along a straight line, in period": delta["targets_far"],
             "far, refused, in period": delta["targets_far_refused"],
+            "along the stream (predicted) in period": delta["targets_along_stream"],
+            "joining the stream in period": delta["targets_joining_stream"],
             **{f"{k} (total)": stats.get(k, 0) for k in self.TELEOP_COUNTERS},
             **(teleop_notes or {}),
         }

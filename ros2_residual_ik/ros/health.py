@@ -25,6 +25,7 @@ COUNTERS = ("service_calls", "service_answered", "service_succeeded", "service_b
             "targets_received", "targets_solved", "targets_superseded", "targets_stale",
             "targets_failed", "targets_unreachable", "targets_branch_jump",
             "targets_held", "targets_far", "targets_far_refused", "targets_approximate",
+            "targets_along_stream", "targets_joining_stream",
             "targets_in_collision", "motions_in_collision",
             "obstacle_updates", "trajectories_published", "joint_states_refused")
 

@@ -8,8 +8,14 @@ from geometry_msgs.msg import PoseStamped
 from trajectory_msgs.msg import JointTrajectory
 
 from ..ik.solver import Solver
-from ..motion.planning import CommandTimeline, PlanningSettings, first_collision, plan_motion
-from ..motion.trajectory import MotionState
+from ..motion.planning import (
+    CommandTimeline,
+    Plan,
+    PlanningSettings,
+    first_collision,
+    plan_motion,
+)
+from ..motion.trajectory import MotionState, Trajectory
 from ..oracle import pose_errors
 from .codes import INVALID_MOTION_PLAN, RequestError
 from .component import Component
@@ -48,20 +54,27 @@ class MotionCommander(Component):
 
     def lead(self) -> float:
         """The replan lead [s]: trajectory.replan_lead, or with trajectory.max_replan_lead
-        above it, the p95 of this node's stamp-to-publish delay plus the largest of the
-        joint_states' recent stamp-to-receipt delays (the link, taken as the same both
-        ways: a message must not arrive after its takeover) plus a controller tick,
+        above it, the delivery estimate (a message must not arrive after its takeover)
         between the two."""
         s = self._settings().trajectory
         if s.max_replan_lead <= s.replan_lead:
             return s.replan_lead
+        return float(np.clip(self.delivery_estimate(), s.replan_lead, s.max_replan_lead))
+
+    def delivery_estimate(self) -> float:
+        """How long after it is planned a message may reach the controller [s]: the p95
+        of this node's stamp-to-publish delay plus the largest of the joint_states'
+        recent stamp-to-receipt delays (the link, taken as the same both ways) plus a
+        controller tick."""
         own = self.publish_delay.percentile(95) or 0.0
         link = self._joint_states.link_delay.percentile(100) or 0.0
-        return float(np.clip(own + link + CONTROLLER_TICK, s.replan_lead, s.max_replan_lead))
+        return own + link + CONTROLLER_TICK
 
-    def takeover(self, now: int) -> int:
-        """When a motion planned ``now`` takes over from the running one [ns]."""
-        lead = self.lead()
+    def takeover(self, now: int, cover_delivery: bool = False) -> int:
+        """When a motion planned ``now`` takes over from the running one [ns]; with
+        ``cover_delivery`` no sooner than the delivery estimate (a teleop stream's motion
+        that does not repeat the running one)."""
+        lead = max(self.lead(), self.delivery_estimate()) if cover_delivery else self.lead()
         self.last_lead = lead
         return now + int(round(lead * 1e9))
 
@@ -135,15 +148,21 @@ class MotionCommander(Component):
     def move(self, solver: Solver, target: np.ndarray, goal: np.ndarray | None, now: int,
              takeover: int, reference: MotionState, request_pose: PoseStamped,
              frame_pose: np.ndarray, bound: float | None = None,
-             planning: PlanningSettings | None = None, **options) -> tuple:
+             planning: PlanningSettings | None = None, motion: Trajectory | None = None,
+             **options) -> tuple:
         """Plan from ``reference`` to ``goal`` (with ``planning``, default the node's
         trajectory settings) and send it: the running trajectory until ``takeover``,
         then the new motion, stamped ``now``, once the collision check (with geometry)
         and the guard have passed it against ``request_pose`` (within ``bound`` for an
-        approximate teleop goal, else the solver's tolerance). Call under the solve
-        lock. (plan, message)"""
-        plan = plan_motion(solver, reference, target,
-                           planning or self._settings().trajectory, goal=goal, **options)
+        approximate teleop goal, else the solver's tolerance). A ``motion`` planned
+        already (from ``reference`` at ``takeover`` to ``goal``: a teleop stream's) is
+        sent as it is. Call under the solve lock. (plan, message)"""
+        if motion is None:
+            plan = plan_motion(solver, reference, target,
+                               planning or self._settings().trajectory, goal=goal,
+                               **options)
+        else:
+            plan = Plan(motion, solver.robot.wrap(goal))
         if solver.with_options(**options).settings.avoid_collisions:
             self._check_collisions(solver.robot, plan.trajectory)
         traj = self.timeline.prefix(now, takeover, reference).then(plan.trajectory)

@@ -123,6 +123,10 @@ NODE_PARAMETERS = [
                   boolean),
     ParameterSpec("teleop.approximate_max_error", 0.01, "largest position error [m] (and "
                   "orientation error [rad]) an approximate teleop goal may have", positive),
+    ParameterSpec("teleop.prediction", True, "follow the stream of targets along the "
+                  "curve through their solutions, behind it by the lag that lets the next "
+                  "target take over before the command must stop on the latest; false: "
+                  "every target's motion stops on it", boolean),
     # -- load: the solve_ik service's queue (docs/node.md: the service queue) --
     ParameterSpec("service.qos_depth", 10, "depth of the solve_ik request queue in DDS "
                   "(reliable, keep last; 10 as ROS's default): requests beyond it while the "

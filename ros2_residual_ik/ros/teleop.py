@@ -15,7 +15,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from ..errors import IKError
 from ..ik.solver import Status
-from ..motion.planning import PlanningError
+from ..motion.planning import PlanningError, motion_limits
+from ..motion.prediction import TargetStream, plan_on_stream
 from ..motion.trajectory import pose_distance
 from .codes import (
     FAILURE,
@@ -44,6 +45,8 @@ class TeleopFollower(Component):
         self._health = health
         self._counters = health.counters
         self._pending = None        # (PoseStamped, monotonic, clock seconds) of the latest
+        self.stream = TargetStream()  # the solved targets' joint motion (prediction)
+        self._stream_robot = None
         self._wake = threading.Condition()
         self._stopping = False
         self._thread = threading.Thread(target=self._work, name="residual_ik_teleop",
@@ -60,6 +63,7 @@ class TeleopFollower(Component):
         super().deactivate()
         with self._wake:
             self._pending = None
+        self.stream.reset()
 
     def start(self) -> None:
         if self._thread.ident is None:
@@ -109,7 +113,7 @@ class TeleopFollower(Component):
                 continue
             try:
                 try:
-                    q, code = self.follow(msg, received)
+                    q, code = self.follow(msg, received, received_clock)
                 except IKError as exc:
                     raise request_error(exc) from None
                 self._health.followed(msg, q, code)
@@ -123,20 +127,25 @@ class TeleopFollower(Component):
                 self.logger.error(f"target_pose failed unexpectedly: {exc!r}",
                                   throttle_duration_sec=1.0)
 
-    def follow(self, msg: PoseStamped, received: float) -> tuple:
+    def follow(self, msg: PoseStamped, received: float,
+               received_clock: float | None = None) -> tuple:
         """Move to a teleop target from the commanded state, blending into the running
         motion. A target the command already ends on (held) publishes nothing. A target
         without a solution keeps the last reachable goal. A solution that moves a joint
         more than trajectory.max_joint_jump: for a nearby target (within one Cartesian
         step) the nearest solution is tried and, if it jumps too, the target is refused
         as another branch; a far target is reached along the straight tip line, refused
-        only where that line fails (said where and why).
+        only where that line fails (said where and why). With teleop.prediction the
+        command follows the stream of targets behind it (``_on_stream``).
         (joints reached or tried, SolveIK code of the outcome)"""
         solver = self._slot.solver
         if solver is None:
             raise RequestError(FAILURE, "no robot model yet")
         robot = solver.robot
         settings = self._settings()
+        if self._stream_robot is not robot:
+            self.stream.reset()
+            self._stream_robot = robot
         T, _, frame_pose = self._frames.target_in_base(robot, msg)
         commander = self._commander
         with self._slot.lock:
@@ -145,9 +154,14 @@ class TeleopFollower(Component):
             if commander.ends_on(robot, T, solver.settings.tolerance, now):
                 self._counters.count("targets_held")
                 return commander.timeline.trajectory.positions[-1].tolist(), SUCCESS
-            takeover = commander.takeover(now)
+            takeover = commander.takeover(now, cover_delivery=settings.teleop.prediction)
             reference = commander.reference_state(now, takeover)
-            result = solver.solve(T, robot.wrap(reference.position))
+            # a stream's targets are solved warm from the last one: its solutions stay
+            # on one smooth path (for n > 6 too), which the command follows behind
+            seed = self.stream.latest if len(self.stream) else reference.position
+            result = solver.solve(T, robot.wrap(seed))
+            if not result.success:
+                self.stream.reset()     # what follows is not one steady stream
             if result.status is Status.IN_COLLISION:
                 self._counters.count("targets_in_collision")
                 self.logger.warning(f"target_pose in collision ({result.contact}); keeping "
@@ -161,6 +175,7 @@ class TeleopFollower(Component):
             planning = settings.trajectory
             if self._jump(robot, reference.position, result.q)[1] > planning.max_joint_jump:
                 dp, dr = pose_distance(robot.fk(reference.position), T)
+                self.stream.reset()
                 if dp > planning.cartesian_step or dr > planning.cartesian_angle_step:
                     return self._reach_far(solver, T, now, takeover, reference, msg,
                                            frame_pose, received)
@@ -177,11 +192,38 @@ class TeleopFollower(Component):
                         "for a target this close; another branch", throttle_duration_sec=1.0)
                     return result.q.tolist(), PLANNING_FAILED
             bound = None if result.success else settings.teleop.approximate_max_error
-            plan, _ = commander.move(solver, T, result.q, now, takeover, reference, msg,
-                                     frame_pose, bound)
+            goal = robot.unwrap(seed, result.q)
+            stream = self._on_stream(robot, goal, msg, received_clock, now, takeover)
+            if stream is not None:
+                takeover, reference = stream.takeover, stream.start
+            plan, _ = commander.move(solver, T, goal, now, takeover, reference, msg,
+                                     frame_pose, bound,
+                                     motion=None if stream is None else stream.trajectory)
         self._health.last_target_lag = time.monotonic() - received
         self._counters.count("targets_solved")
         return plan.goal.tolist(), SUCCESS
+
+    def _on_stream(self, robot, goal, msg, received_clock, now, takeover):
+        """With teleop.prediction: the target filed in the stream, and the motion along
+        it (motion.prediction.plan_on_stream), or None to stop on the target (the
+        stream's first two targets, a curve that cannot be followed)."""
+        settings = self._settings()
+        if not settings.teleop.prediction:
+            return None
+        stamp = stamp_seconds(msg.header.stamp)
+        received = self._clock.seconds() if received_clock is None else received_clock
+        self.stream.add(stamp if stamp else received, goal, received)
+        commander = self._commander
+        plan = plan_on_stream(self.stream, lambda t: commander.reference_state(now, t),
+                              now, (commander.now() - now) * 1e-9,
+                              commander.delivery_estimate(), (takeover - now) * 1e-9,
+                              motion_limits(robot, settings.trajectory))
+        if plan is None:
+            return None
+        self._counters.count("targets_along_stream" if plan.along
+                             else "targets_joining_stream")
+        self._health.teleop_notes["prediction lag [ms]"] = round(plan.lag * 1e3, 1)
+        return plan
 
     @staticmethod
     def _jump(robot, start, q) -> tuple:
@@ -197,6 +239,7 @@ class TeleopFollower(Component):
         the collision check and the guard as every motion). Where the line fails (no
         solution, a branch jump, a limit) it is refused, said where and why in the log
         and on /diagnostics. Call under the solve lock."""
+        self.stream.reset()
         planning = replace(self._settings().trajectory, cartesian=True)
         try:
             plan, _ = self._commander.move(solver, T, None, now, takeover, reference, msg,
