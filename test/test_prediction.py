@@ -86,7 +86,7 @@ def test_a_stream_too_fast_for_the_limits_is_not_followed():
     for k in range(5):
         stream.add(100.0 + 0.02 * k, [0.5 * k, 0.0], 100.0 + 0.02 * k)   # 25 rad/s
     start = MotionState.at_rest([0.0, 0.0])
-    assert plan_on_stream(stream, lambda t: start, int(100.1e9), 0.001, 0.002, 0.02,
+    assert plan_on_stream(stream, lambda t: start, int(100.1e9), 0.002, 0.02,
                           LIMITS) is None
 
 
@@ -120,7 +120,7 @@ def follow_circle(robot_name, rate, delay_max, from_desired, prediction=True, se
     timeline, stream = CommandTimeline(), TargetStream()
     period = int(round(1e9 / rate))
     t0 = 1_797_000_000 * 1_000_000_000
-    delivery = delay_max + 0.004          # what the node estimates from joint_states
+    delivery = delay_max + 0.005          # what the node estimates (own delay + link)
     lead = max(0.02, delivery)
     inbox, sent, last = [], [], 0
 
@@ -139,7 +139,7 @@ def follow_circle(robot_name, rate, delay_max, from_desired, prediction=True, se
         motion = None
         if prediction:
             stream.add(stamp * 1e-9, q, now * 1e-9 - 0.0005)
-            plan = plan_on_stream(stream, state_at, now, 0.001, delivery, lead, limits)
+            plan = plan_on_stream(stream, state_at, now, delivery, lead, limits)
             if plan is not None:
                 motion, takeover, reference = plan.trajectory, plan.takeover, plan.start
         if motion is None:

@@ -85,7 +85,7 @@ class StreamCurve:
                                     self.accelerations[k], self.positions[k + 1],
                                     self.velocities[k + 1], self.accelerations[k + 1], tau))
 
-    def stop_point(self, limits: MotionLimits, resolution: float = 2e-4) -> float | None:
+    def stop_point(self, limits: MotionLimits, resolution: float = 5e-4) -> float | None:
         """The latest stream time from which the shortest stop (within ``limits``) does
         not pass the last position along the motion there, to ``resolution`` [s]; None
         if no point of the curve is early enough."""
@@ -198,15 +198,13 @@ class TargetStream:
         return StreamCurve(np.array(self._times), np.array(self._positions))
 
     def period(self) -> float | None:
-        """The longest interval between the window's receipts [s] (the next target is due
-        within it), or None with fewer than two targets."""
-        if len(self._received) < 2:
-            return None
-        return float(np.max(np.diff(np.array(self._received))))
+        """The period of the stream's regular clock [s], or None with fewer than two
+        targets."""
+        return self._period
 
     def receipt_offset(self) -> float:
         """The window's largest receipt - time [s]: a target of time s is received by
-        s plus this."""
+        s plus this (its jitter, a stall, the link from the device)."""
         return max(self._offsets)
 
 
@@ -245,7 +243,7 @@ def stream_motion(start: MotionState, curve: StreamCurve, begin: float, stop: fl
 PREDICTION_MARGIN = 0.005
 # [s] the lag a stream starts with lies this far above what its first motion needs, so
 # that the jitter of the next ones does not make it grow (a growing lag is a time warp)
-LAG_HEADROOM = 0.005
+LAG_HEADROOM = 0.01
 # [s] a motion along the curve takes over one controller tick (500 Hz) after it is
 # planned: it repeats the running one there, so a late delivery changes nothing
 CURVE_TAKEOVER = 0.002
@@ -265,21 +263,22 @@ class StreamPlan:
 
 
 def plan_on_stream(stream: TargetStream, state_at: Callable[[int], MotionState],
-                   now: int, busy: float, delivery: float, lead: float,
+                   now: int, delivery: float, lead: float,
                    limits: MotionLimits) -> StreamPlan | None:
     """The motion for the stream's latest target, planned at ``now`` [ns], or None
     before the stream has a curve or where it cannot be followed (the caller stops on
     the target instead).
 
     The command stops at the curve's stop point unless the next target takes over
-    first: that one is due a stream period after the latest was received at the
-    latest, is solved in about ``busy`` [s] (this one's time so far) and reaches the
-    controller ``delivery`` [s] after it is planned. The lag is what puts the stop
-    point ``PREDICTION_MARGIN`` after that (the stream's first motion adds
-    ``LAG_HEADROOM``); it only grows within a stream. ``state_at(t)`` is the commanded
+    first: that one is due a stream period after the latest, as late as the window's
+    latest receipt, and reaches the controller ``delivery`` [s] after its receipt (the
+    node's stamp-to-publish time and the link). The lag is what puts the stop point
+    ``PREDICTION_MARGIN`` after that (the stream's first motion adds ``LAG_HEADROOM``);
+    it only grows within a stream. ``state_at(t)`` is the commanded
     state at clock time t [ns]. A motion along the curve after one along it (same lag)
-    takes over a controller tick after ``now``: the two are the same there, so a late
-    delivery changes nothing; one that joins the curve takes over once delivered. One
+    takes over a controller tick after ``now``, or where that one began to run along it:
+    the two are the same from there, so a late delivery changes nothing. One that joins
+    the curve takes over once delivered. One
     that cannot join it takes over after ``lead`` [s] and catches up with it, reaching
     the stop point's state moving (``follow_motion``).
     """
@@ -292,13 +291,14 @@ def plan_on_stream(stream: TargetStream, state_at: Callable[[int], MotionState],
         return None
     origin = int(stream.origin) * 1_000_000_000
     due = curve.times[-1] + stream.receipt_offset() + stream.period()
-    need = due + busy + delivery + PREDICTION_MARGIN - stop
+    need = due + delivery + PREDICTION_MARGIN - stop
     lag = need + LAG_HEADROOM if stream.lag is None else max(stream.lag, need)
     # right after the running motion, when that one ran along the same curve; else late
     # enough to reach the controller before it diverges from the running motion
     tick = now + int(round(CURVE_TAKEOVER * 1e9))
-    repeats = stream.along is not None and lag == stream.lag and tick >= stream.along
-    takeover = tick if repeats else now + int(round(max(CURVE_TAKEOVER, delivery) * 1e9))
+    repeats = stream.along is not None and lag == stream.lag
+    takeover = max(tick, stream.along) if repeats \
+        else now + int(round(max(CURVE_TAKEOVER, delivery) * 1e9))
     start = state_at(takeover)
     begin = (takeover - origin) * 1e-9 - lag
     motion = stream_motion(start, curve, begin, stop, limits)

@@ -44,7 +44,7 @@ class TeleopFollower(Component):
         self._commander = commander
         self._health = health
         self._counters = health.counters
-        self._pending = None        # (PoseStamped, monotonic, clock seconds) of the latest
+        self._pending = None        # (PoseStamped, monotonic, clock seconds, ROS time [ns])
         self.stream = TargetStream()  # the solved targets' joint motion (prediction)
         self._stream_robot = None
         self._wake = threading.Condition()
@@ -79,7 +79,8 @@ class TeleopFollower(Component):
     def _on_target(self, msg: PoseStamped) -> None:
         with self._wake:
             superseded = self._pending is not None
-            self._pending = (msg, time.monotonic(), self._clock.seconds())
+            self._pending = (msg, time.monotonic(), self._clock.seconds(),
+                             self._clock.now_ns())
             self._wake.notify()
         self._counters.count("targets_received")
         if superseded:
@@ -100,7 +101,7 @@ class TeleopFollower(Component):
     def _work(self) -> None:
         """Solve the latest target (older ones were superseded) until stopped."""
         while (pending := self._take()) is not None:
-            msg, received, received_clock = pending
+            msg, received, received_clock, received_ns = pending
             limit = self._settings().target_max_age
             age = self._clock.seconds() - received_clock
             stamp = stamp_seconds(msg.header.stamp)
@@ -113,7 +114,7 @@ class TeleopFollower(Component):
                 continue
             try:
                 try:
-                    q, code = self.follow(msg, received, received_clock)
+                    q, code = self.follow(msg, received, received_ns)
                 except IKError as exc:
                     raise request_error(exc) from None
                 self._health.followed(msg, q, code)
@@ -128,7 +129,7 @@ class TeleopFollower(Component):
                                   throttle_duration_sec=1.0)
 
     def follow(self, msg: PoseStamped, received: float,
-               received_clock: float | None = None) -> tuple:
+               received_ns: int | None = None) -> tuple:
         """Move to a teleop target from the commanded state, blending into the running
         motion. A target the command already ends on (held) publishes nothing. A target
         without a solution keeps the last reachable goal. A solution that moves a joint
@@ -193,7 +194,7 @@ class TeleopFollower(Component):
                     return result.q.tolist(), PLANNING_FAILED
             bound = None if result.success else settings.teleop.approximate_max_error
             goal = robot.unwrap(seed, result.q)
-            stream = self._on_stream(robot, goal, msg, received_clock, now, takeover)
+            stream = self._on_stream(robot, goal, msg, received_ns, now, takeover)
             if stream is not None:
                 takeover, reference = stream.takeover, stream.start
             plan, _ = commander.move(solver, T, goal, now, takeover, reference, msg,
@@ -203,7 +204,7 @@ class TeleopFollower(Component):
         self._counters.count("targets_solved")
         return plan.goal.tolist(), SUCCESS
 
-    def _on_stream(self, robot, goal, msg, received_clock, now, takeover):
+    def _on_stream(self, robot, goal, msg, received_ns, now, takeover):
         """With teleop.prediction: the target filed in the stream, and the motion along
         it (motion.prediction.plan_on_stream), or None to stop on the target (the
         stream's first two targets, a curve that cannot be followed)."""
@@ -211,12 +212,11 @@ class TeleopFollower(Component):
         if not settings.teleop.prediction:
             return None
         stamp = stamp_seconds(msg.header.stamp)
-        received = self._clock.seconds() if received_clock is None else received_clock
+        received = (now if received_ns is None else received_ns) * 1e-9   # ROS time [s]
         self.stream.add(stamp if stamp else received, goal, received)
         commander = self._commander
         plan = plan_on_stream(self.stream, lambda t: commander.reference_state(now, t),
-                              now, (commander.now() - now) * 1e-9,
-                              commander.delivery_estimate(), (takeover - now) * 1e-9,
+                              now, commander.delivery_estimate(), (takeover - now) * 1e-9,
                               motion_limits(robot, settings.trajectory))
         if plan is None:
             return None
