@@ -1,15 +1,13 @@
 """ACCEPTANCE TEST of the delay rule (issue: teleop that a real arm survives, jerk-limited at
 any delivery delay up to 100 ms): the node and the mock controller, each in its own
 process as they run, over DDS on loopback; every JointTrajectory reaches the controller
-30-70 ms after its stamp (``delivery_delay``, order kept) and a teleop stream is executed
-under JTC's rules (jtc_model, 500 Hz). Its checks are behaviour, not speed: the largest
-commanded velocity, acceleration and jerk within the limits, no message rejected, the arm
-on the last target.
+late (``delivery_delay``, order kept), in either bridge mode, and a teleop stream is
+executed under JTC's rules (jtc_model, 500 Hz). Its checks are behaviour, not speed: the
+largest commanded velocity, acceleration and jerk within the limits, no message rejected,
+the arm on the last target without passing it, and a held target publishing nothing.
 
 The link delays both ways (joint_states come back through it too), and the node runs with
-its defaults. Expected to fail against today's node, which plans from a fixed 20 ms lead
-(jerk many times the limit, messages rejected); strict, so the day it passes the xfail
-must go."""
+its defaults (teleop.prediction)."""
 import json
 import os
 import signal
@@ -40,18 +38,18 @@ from bench.harness import NodeProcess
 from ros2_residual_ik import load_robot
 from ros2_residual_ik.model.config import read_parameter_file
 
-DELAY = (0.03, 0.07)       # [s] uniform, on top of the in-process transport
 RATE, SECONDS = 50.0, 2.0  # teleop targets per second, stream length
 
 
 class Mock:
     """The mock controller as its own process in ``namespace``, with the delay."""
 
-    def __init__(self, namespace, both_ways):
+    def __init__(self, namespace, both_ways, delay, from_desired):
         args = [sys.executable, "-m", "ros2_residual_ik.ros.mock_controller", "--ros-args",
                 "-r", f"__ns:={namespace}", "-p", f"robot_file:={CONFIG}",
                 "-p", f"initial_positions:={Q_HOME.tolist()}",
-                "-p", f"delivery_delay:={DELAY[0]}", "-p", f"delivery_delay_max:={DELAY[1]}",
+                "-p", f"delivery_delay:={delay[0]}", "-p", f"delivery_delay_max:={delay[1]}",
+                "-p", f"interpolate_from_desired_state:={str(from_desired).lower()}",
                 "-p", "delivery_seed:=1", "-p", "delivery_delay_from:=stamp",
                 "-p", f"delivery_both_ways:={str(both_ways).lower()}"]
         self.proc = subprocess.Popen(args, cwd=ROOT, env=dict(os.environ),
@@ -67,13 +65,13 @@ class Mock:
             return self.proc.communicate()[0]
 
 
-def start(context, namespace, both_ways, node_parameters):
+def start(context, namespace, both_ways, node_parameters, delay, from_desired):
     """The node and the mock controller, each in its own process as they run, in
     ``namespace``, and a client node here: it publishes target_pose and keeps the
     controller's report and joint_states."""
     node = NodeProcess(os.environ["ROS_DOMAIN_ID"], tmp_params(namespace, node_parameters),
                        extra=["-r", f"__ns:={namespace}"])
-    mock = Mock(namespace, both_ways)
+    mock = Mock(namespace, both_ways, delay, from_desired)
     client = rclpy.create_node(f"slow_link_client{namespace.replace('/', '_')}",
                                context=context)
     client.target_pub = client.create_publisher(PoseStamped, f"{namespace}/target_pose", 10)
@@ -117,49 +115,58 @@ def nest(values):
     return tree
 
 
+def publish(client, T):
+    msg = pose_msg(T)
+    msg.header.stamp = client.get_clock().now().to_msg()
+    client.target_pub.publish(msg)
+
+
 def stream(client, T0):
-    """The circle's first half turn at RATE, then the last target three times more (a
-    held device; target_pose is best effort). The last target."""
+    """The circle's first half turn at RATE, then the stream stops. (the last two
+    targets' tips, the last target)"""
     for k in range(int(RATE * SECONDS)):
         T = circle(T0, k / RATE)
-        msg = pose_msg(T)
-        msg.header.stamp = client.get_clock().now().to_msg()
-        client.target_pub.publish(msg)
+        publish(client, T)
         time.sleep(1.0 / RATE)
-    for _ in range(3):
-        msg.header.stamp = client.get_clock().now().to_msg()
-        client.target_pub.publish(msg)
-        time.sleep(1.0 / RATE)
-    return T
+    return circle(T0, (k - 1) / RATE)[:3, 3], T[:3, 3], T
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="acceptance test of the delay rule (issue 17, open): the node plans "
-                          "from a fixed 20 ms lead, so a message 30-70 ms late is spliced "
-                          "mid-motion (jerk spikes) or ends in the past (rejected)")
-@pytest.mark.parametrize("both_ways, node_parameters", [(True, {})], ids=["both_ways"])
+@pytest.mark.parametrize("delay, from_desired", [((0.03, 0.07), False), ((0.0, 0.1), True)],
+                         ids=["30-70ms-measured", "0-100ms-desired"])
 def test_acceptance_delay_rule_a_teleop_stream_through_a_slow_link_keeps_the_limits(
-        context, both_ways, node_parameters):
-    node, mock, client, executor = start(context, f"/slow_link_{int(both_ways)}",
-                                         both_ways, node_parameters)
+        context, delay, from_desired):
+    namespace = f"/slow_link_{int(from_desired)}"
+    node, mock, client, executor = start(context, namespace, True, {}, delay, from_desired)
     output = ""
     try:
         robot = load_robot(CONFIG)
         time.sleep(1.0)                      # joint_states flow before the stream
-        T_last = stream(client, robot.fk(Q_HOME))
+        p_prev, p_last, T_last = stream(client, robot.fk(Q_HOME))
+        stopped = len(client.states)
 
         def settled():
             r = client.reports[-1] if client.reports else None
             return r is not None and r["received"] > 10 and not r["moving"] \
                 and r["waiting"] == 0
         assert wait_for(settled, 30.0), client.reports[-1:]
-        report = client.reports[-1]
         time.sleep(0.5)                      # the last joint_states come through the link
+        report = client.reports[-1]
         v, a, jerk = report["peaks_overall"]
         assert report["rejected"] == 0, report
         assert v <= 1.0 and a <= 1.0 and jerk <= 1.01, report
         dp, dr = pose_errors(robot, client.states[-1], T_last)
         assert dp < 1e-4 and dr < 1e-4, (dp, dr, report)
+        # the stream stopped: the arm came to rest on its last target without passing it
+        u = (p_last - p_prev) / np.linalg.norm(p_last - p_prev)
+        past = [float((robot.fk(q)[:3, 3] - p_last) @ u) for q in client.states[stopped:]]
+        assert max(past) <= 1e-4, max(past)
+        # a device that keeps republishing the reached target: nothing is published
+        received = report["received"]
+        for _ in range(10):
+            publish(client, T_last)
+            time.sleep(1.0 / 30.0)
+        time.sleep(2 * delay[1] + 0.3)
+        assert client.reports[-1]["received"] == received, client.reports[-1]
     finally:
         executor.shutdown()
         client.destroy_node()

@@ -38,7 +38,7 @@ class MotionCommander(Component):
         self._counters = counters
         self.timeline = CommandTimeline()
         self._checker = None      # the motion check's CollisionChecker (under the lock)
-        self.publish_delay = DelayWindow()   # a message's stamp -> its publish [s]
+        self.publish_delay = DelayWindow(200)   # a message's stamp -> its publish [s]
         self.last_lead = None                # [s] the lead of the last takeover
 
     def configure(self) -> None:
@@ -62,11 +62,11 @@ class MotionCommander(Component):
         return float(np.clip(self.delivery_estimate(), s.replan_lead, s.max_replan_lead))
 
     def delivery_estimate(self) -> float:
-        """How long after it is planned a message may reach the controller [s]: the p95
-        of this node's stamp-to-publish delay plus the largest of the joint_states'
-        recent stamp-to-receipt delays (the link, taken as the same both ways) plus a
-        controller tick."""
-        own = self.publish_delay.percentile(95) or 0.0
+        """How long after it is planned a message may reach the controller [s]: the
+        largest of this node's last 200 stamp-to-publish delays plus the largest of the
+        joint_states' recent stamp-to-receipt delays (the link, taken as the same both
+        ways) plus a controller tick."""
+        own = self.publish_delay.percentile(100) or 0.0
         link = self._joint_states.link_delay.percentile(100) or 0.0
         return own + link + CONTROLLER_TICK
 
