@@ -38,7 +38,7 @@ from .conversions import (
     pose_stamped_from_matrix,
     shorten,
 )
-from .solve_service import DeferredService, SolveCall
+from .solve_service import SolveCall
 
 SOURCE = "residual_ik"
 
@@ -86,15 +86,18 @@ class MoveItServices(Component):
             return
         self.GetPositionIK, self.Codes, self.RobotState = GetPositionIK, Codes, RobotState
         qos = self._solve.service_qos()
-        self._ik = DeferredService(self._node, GetPositionIK, "compute_ik", qos, self._group,
-                                   lambda request, header, response=None:
-                                   self._solve.admit(self, request, header, response))
+        # on solve_ik's queue and workers, and taken as its requests are (take_thread)
+        self._ik = self._solve.take_service(
+            GetPositionIK, "compute_ik", lambda request, header, response=None:
+            self._solve.admit(self, request, header, response), self._group)
         self._keep(self._ik.service, active=True)
         self._fk = self._keep(self._node.create_service(
             GetPositionFK, "compute_fk", self._on_fk, callback_group=self._group,
             qos_profile=qos), active=True)
 
     def deactivate(self) -> None:
+        if self._ik is not None:
+            self._solve.release(self._ik)
         super().deactivate()
         self._ik = self._fk = None
 

@@ -129,6 +129,9 @@ NODE_PARAMETERS = [
                   "node cannot take them off are lost in DDS, unseen by the node; a deeper "
                   "queue loses fewer in a burst but lets them wait longer",
                   count_up_to(100_000), read_only=True),
+    ParameterSpec("service.take_thread", True, "take solve_ik and compute_ik requests "
+                  "off DDS on a thread of their own as soon as they arrive (false: on the "
+                  "executor's wake-ups, which a flood outruns)", boolean, read_only=True),
     ParameterSpec("service.workers", 1, "threads that solve SolveIK requests, each with "
                   "its own solver", count_up_to(64), read_only=True),
     ParameterSpec("service.queue_size", 8, "requests that may wait for a worker; one "

@@ -1,11 +1,15 @@
 """The solve_ik service: admission (a bounded queue in front of the workers, busy answers
 beyond it), the workers that solve and answer, and the request's own rules.
 
-How a worker answers, not the executor: every rclpy executor answers a request by calling
-the service's ``send_response(response, header)`` once the callback has returned.
+Who takes the requests: with ``service.take_thread`` (the default) a thread of their own
+(``take_loop.TakeLoop``) takes every request as soon as DDS has it and files it, so that a
+flood is taken at the rate the node can answer busy, not at the executor's. Without it,
+the executor takes them: every rclpy executor answers a request by calling the service's
+``send_response(response, header)`` once the callback has returned, and
 ``DeferredService`` takes that call over, so it gets the header and hands the request to
-the queue; the worker sends the answer itself when its solve is done, and the executor
-never waits on a solve. ``test_solve_service`` pins this rclpy behaviour.
+the queue. Either way the worker sends the answer itself when its solve is done, and the
+executor never waits on a solve. ``test_solve_service`` pins the rclpy behaviour both
+rest on.
 """
 from __future__ import annotations
 
@@ -42,6 +46,7 @@ from .component import Component
 from .conversions import joint_state_size_error, seed_from_joint_state, shorten
 from .joint_states import start_state
 from .service_queue import Job, ServiceQueue
+from .take_loop import TakeLoop
 
 # Requests the executor takes off the DDS queue in one go (the others wait for the next).
 TAKE_BURST = 64
@@ -139,7 +144,9 @@ class SolveService(Component):
         s = settings().service
         self.queue = ServiceQueue(s.workers, s.queue_size, s.max_queue_wait, self._serve_job,
                                   self._shed_job, name="residual_ik_service")
-        self._service: DeferredService | None = None
+        self._service = None            # DeferredService or TakenService, while active
+        # the thread that takes solve_ik's and compute_ik's requests (service.take_thread)
+        self._take_loop = TakeLoop(node, "residual_ik_take") if s.take_thread else None
         self._in_service = 0            # requests taken and not yet answered
         self._in_service_lock = threading.Lock()
         self._narrowed: dict = {}       # (solver, limits) -> Solver on narrowed limits
@@ -151,9 +158,26 @@ class SolveService(Component):
                           history=HistoryPolicy.KEEP_LAST,
                           reliability=ReliabilityPolicy.RELIABLE)
 
+    def take_service(self, srv_type, name: str, on_request: Callable, callback_group):
+        """A service on this queue's QoS whose requests go to ``on_request(request,
+        header, response=None)``: taken by the take thread, or by the executor in
+        ``callback_group``; it has ``service`` and ``send(response, header)``, and its
+        owner destroys ``service`` after ``release``."""
+        if self._take_loop is not None:
+            return self._take_loop.create_service(srv_type, name, self.service_qos(),
+                                                   on_request)
+        return DeferredService(self._node, srv_type, name, self.service_qos(),
+                               callback_group, on_request)
+
+    @staticmethod
+    def release(taken) -> None:
+        """Stop taking the requests of a service of ``take_service``."""
+        close = getattr(taken, "close", None)
+        if close is not None:
+            close()
+
     def activate(self) -> None:
-        self._service = DeferredService(self._node, SolveIK, "solve_ik", self.service_qos(),
-                                        self._group, self._take)
+        self._service = self.take_service(SolveIK, "solve_ik", self._take, self._group)
         self._keep(self._service.service, active=True)
 
     def deactivate(self) -> None:
@@ -161,6 +185,8 @@ class SolveService(Component):
         self.queue.shed_waiting("inactive")
         self.queue.wait_idle(self._settings().max_request_timeout + 0.5)
         with self._slot.lock:           # a solve in flight publishes first
+            if self._service is not None:
+                self.release(self._service)
             super().deactivate()
             self._service = None
 
@@ -171,6 +197,8 @@ class SolveService(Component):
 
     def stop(self) -> None:
         self.queue.close(timeout=0.0)
+        if self._take_loop is not None:
+            self._take_loop.close()
 
     def drain(self, executor, timeout: float) -> bool:
         """Stop taking new work and answer what was taken: queued requests are answered
@@ -260,12 +288,13 @@ class SolveService(Component):
     def _busy(self, endpoint, response, reason: str):
         """A TIMED_OUT answer: the request was not solved."""
         queue = self.queue
-        why = {"queue full": f"{queue.capacity} requests already waiting "
-                             "(service.queue_size)",
-               "waited": f"no free worker within {queue.max_wait * 1e3:g} ms "
-                         "(service.max_queue_wait)",
-               "shutdown": "the node is shutting down",
-               "inactive": "the node is being deactivated"}[reason]
+        if reason == "queue full":      # the flood's answer: only its own text is made
+            why = f"{queue.capacity} requests already waiting (service.queue_size)"
+        elif reason == "waited":
+            why = f"no free worker within {queue.max_wait * 1e3:g} ms (service.max_queue_wait)"
+        else:
+            why = {"shutdown": "the node is shutting down",
+                   "inactive": "the node is being deactivated"}[reason]
         response = endpoint.busy(response, f"busy, not solved: {why}; send it again later")
         self._counters.count("service_busy")
         self._counters.count("service_answered")
