@@ -24,6 +24,7 @@ first passes the AnswerGuard.
 """
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -292,6 +293,12 @@ def main(args=None) -> int:
     # The executor and the solve threads hand the GIL to each other; Python's default
     # 5 ms switch interval would add up to that to each service round trip.
     sys.setswitchinterval(0.0002)
+    # What the node has built by now (the robot, the solver, numba's kernels, rclpy) lives
+    # as long as the process: kept out of the cyclic collector, whose full collections
+    # under a flood otherwise scan it all with the GIL held (51-109 ms stalls measured,
+    # in which nothing is taken off DDS: bench/flood_bench.py).
+    gc.collect()
+    gc.freeze()
     # Solves run on worker threads (teleop and service), so one executor thread suffices;
     # it is faster than rclpy's MultiThreadedExecutor (bench/node_bench.py).
     executor = SingleThreadedExecutor()
