@@ -124,10 +124,11 @@ NODE_PARAMETERS = [
     ParameterSpec("teleop.approximate_max_error", 0.01, "largest position error [m] (and "
                   "orientation error [rad]) an approximate teleop goal may have", positive),
     # -- load: the solve_ik service's queue (docs/node.md: the service queue) --
-    ParameterSpec("service.qos_depth", 10, "depth of the solve_ik request queue in DDS "
-                  "(reliable, keep last; 10 as ROS's default): requests beyond it while the "
-                  "node cannot take them off are lost in DDS, unseen by the node; a deeper "
-                  "queue loses fewer in a burst but lets them wait longer",
+    ParameterSpec("service.qos_depth", 50, "depth of the solve_ik request queue in DDS "
+                  "(reliable, keep last; ROS's default is 10): requests beyond it while the "
+                  "node cannot take them off (a stall of the process) are lost in DDS, "
+                  "unseen by the node; 50 covers a 50 ms stall at 1,000 req/s, and a deeper "
+                  "queue loses fewer but lets them wait longer under overload",
                   count_up_to(100_000), read_only=True),
     ParameterSpec("service.take_thread", True, "take solve_ik and compute_ik requests "
                   "off DDS on a thread of their own as soon as they arrive (false: on the "
