@@ -3,6 +3,7 @@
 
     .venv/bin/python bench/node_bench.py                       # 3 robots, 1000 calls, 30 s
     .venv/bin/python bench/node_bench.py --calls 200 --stream-seconds 5   # quick
+    .venv/bin/python bench/node_bench.py --node-param service.take_thread:=false
 
 For each robot the node runs as a subprocess (`python -m ros2_residual_ik.ros.node
 --params-file config/<robot>.yaml`) in a DDS domain of its own, and this process is its
@@ -232,8 +233,8 @@ def run_robot(name, args, domain):
     config = name if name.endswith(".yaml") else os.path.join(ROOT, "config", f"{name}.yaml")
     robot = load_robot(config)
     robot.fk(robot.mid)
-    node = NodeProcess(domain, config, log=os.path.join(args.out, f"node-{robot.name}.log"),
-                       log_level="warn")
+    node = NodeProcess(domain, config, [x for p in args.node_param for x in ("-p", p)],
+                       log=os.path.join(args.out, f"node-{robot.name}.log"), log_level="warn")
     client = Client(domain, robot).start()
     try:
         if not client.cli.wait_for_service(timeout_sec=120.0):
@@ -335,6 +336,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--trajectory", action="store_true",
                     help="also the near and random sets with publish_trajectory")
+    ap.add_argument("--node-param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="a parameter for the node under test, e.g. "
+                         "service.take_thread:=false")
     ap.add_argument("--out", default=RESULTS)
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
