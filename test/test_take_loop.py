@@ -1,7 +1,8 @@
 """The take thread of solve_ik (``ros/take_loop.py``, issue 20): requests are taken off
 DDS by a thread of their own, with no executor spinning the server, every request of a
-flood over DDS gets its own answer, a closed service is no longer taken, and the node's
-solve_ik is answered while its executor does not spin at all."""
+flood over DDS gets its own answer, a closed service is no longer taken, the thread ends
+with its context, and the node's solve_ik is answered while its executor does not spin
+at all."""
 import os
 import threading
 import time
@@ -140,6 +141,25 @@ def test_a_closed_service_is_no_longer_taken_and_close_ends_the_thread(context, 
         assert not server.loop.alive
     finally:
         server.close()
+
+
+def test_the_thread_ends_when_its_context_shuts_down():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("take_shutdown", context=ctx)
+    loop = TakeLoop(node, "take_shutdown")
+    loop.create_service(SolveIK, "/shutdown/solve_ik", QoSProfile(depth=10),
+                        lambda request, header, response=None: None)
+    try:
+        t0 = time.monotonic()
+        rclpy.try_shutdown(context=ctx)
+        while loop.alive and time.monotonic() - t0 < 5.0:
+            time.sleep(0.01)
+        assert not loop.alive
+        assert time.monotonic() - t0 < 1.0      # its wait's idle timeout is 0.5 s
+    finally:
+        loop.close()
+        node.destroy_node()
 
 
 @pytest.mark.parametrize("take_thread", [True, False])

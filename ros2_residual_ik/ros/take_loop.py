@@ -95,9 +95,10 @@ class TakeLoop:
         self._lock = threading.Lock()
         self._services: list[TakenService] = []
         self._changed = True
-        self._closed = False
+        self._closed = False            # the thread is to end
+        self._stopped = False           # close() has run
         self._wake = GuardCondition(None, None, context=self._context)
-        self._context.on_shutdown(self.close)
+        self._context.on_shutdown(self._on_shutdown)
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
@@ -124,9 +125,9 @@ class TakeLoop:
     def close(self, timeout: float = 2.0) -> None:
         """Stop the thread (its services stay the node's to destroy)."""
         with self._lock:
-            if self._closed:
+            if self._stopped:
                 return
-            self._closed = True
+            self._closed = self._stopped = True
         self._wake_up()
         if threading.current_thread() is not self._thread:
             self._thread.join(timeout)
@@ -135,6 +136,13 @@ class TakeLoop:
         except InvalidHandle:
             pass
 
+    def _on_shutdown(self) -> None:
+        """The context shuts down (its lock held): stop the thread without waiting for
+        it, which may be about to ask the context whether it is still ok."""
+        with self._lock:
+            self._closed = True
+        self._wake_up()
+
     @property
     def alive(self) -> bool:
         return self._thread.is_alive()
@@ -142,7 +150,7 @@ class TakeLoop:
     def _wake_up(self) -> None:
         try:
             self._wake.trigger()
-        except InvalidHandle:   # closed already
+        except (InvalidHandle, RuntimeError):   # closed already, or the context is gone
             pass
 
     def _run(self) -> None:
