@@ -33,7 +33,8 @@ ROBOT_KEYS = frozenset({
 NODE_KEYS = frozenset({
     "joint_state_timeout", "target_max_age", "max_request_timeout",
     "teleop.approximate", "teleop.approximate_max_error",
-    "service.qos_depth", "service.workers", "service.queue_size", "service.max_queue_wait",
+    "service.qos_depth", "service.take_thread", "service.workers", "service.queue_size",
+    "service.max_queue_wait",
     "limits.max_frame_id_length", "limits.max_joint_state_length",
     "tf.enabled", "tf.cache_time", "tf.transform_tolerance",
     "moveit.enabled", "moveit.group_name",

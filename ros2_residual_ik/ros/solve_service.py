@@ -145,8 +145,10 @@ class SolveService(Component):
         self.queue = ServiceQueue(s.workers, s.queue_size, s.max_queue_wait, self._serve_job,
                                   self._shed_job, name="residual_ik_service")
         self._service = None            # DeferredService or TakenService, while active
-        # the thread that takes solve_ik's and compute_ik's requests (service.take_thread)
-        self._take_loop = TakeLoop(node, "residual_ik_take") if s.take_thread else None
+        # the thread that takes solve_ik's and compute_ik's requests (service.take_thread),
+        # started with the first service: a node whose configuration fails has none
+        self._take_thread = s.take_thread
+        self._take_loop: TakeLoop | None = None
         self._in_service = 0            # requests taken and not yet answered
         self._in_service_lock = threading.Lock()
         self._narrowed: dict = {}       # (solver, limits) -> Solver on narrowed limits
@@ -163,7 +165,9 @@ class SolveService(Component):
         header, response=None)``: taken by the take thread, or by the executor in
         ``callback_group``; it has ``service`` and ``send(response, header)``, and its
         owner destroys ``service`` after ``release``."""
-        if self._take_loop is not None:
+        if self._take_thread:
+            if self._take_loop is None:
+                self._take_loop = TakeLoop(self._node, "residual_ik_take")
             return self._take_loop.create_service(srv_type, name, self.service_qos(),
                                                    on_request)
         return DeferredService(self._node, srv_type, name, self.service_qos(),
