@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Flood benchmark of solve_ik (issue 20): the take rate, the drop rate and the answer
-latency of the node under a flood, with the take thread (``service.take_thread``, the
-default) and with the executor taking the requests, in the same run.
+latency of the node under a flood, with the take thread (``service.take_thread:=true``)
+and with the executor taking the requests (the default), in the same run.
 
     .venv/bin/python bench/flood_bench.py                          # 1,000 and 3,000 req/s, 10 s
     .venv/bin/python bench/flood_bench.py --rates 1000 --seconds 60 --variants take

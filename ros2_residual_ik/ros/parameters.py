@@ -130,9 +130,10 @@ NODE_PARAMETERS = [
                   "unseen by the node; 50 covers a 50 ms stall at 1,000 req/s, and a deeper "
                   "queue loses fewer but lets them wait longer under overload",
                   count_up_to(100_000), read_only=True),
-    ParameterSpec("service.take_thread", True, "take solve_ik and compute_ik requests "
-                  "off DDS on a thread of their own as soon as they arrive (false: on the "
-                  "executor's wake-ups, which a flood outruns)", boolean, read_only=True),
+    ParameterSpec("service.take_thread", False, "take solve_ik and compute_ik requests "
+                  "off DDS on a thread of their own as soon as they arrive, also while the "
+                  "executor is busy (false: the executor takes them, up to 64 per wake-up, "
+                  "which lost fewer in floods on a loaded machine)", boolean, read_only=True),
     ParameterSpec("service.workers", 1, "threads that solve SolveIK requests, each with "
                   "its own solver", count_up_to(64), read_only=True),
     ParameterSpec("service.queue_size", 8, "requests that may wait for a worker; one "

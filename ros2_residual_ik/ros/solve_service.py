@@ -1,13 +1,14 @@
 """The solve_ik service: admission (a bounded queue in front of the workers, busy answers
 beyond it), the workers that solve and answer, and the request's own rules.
 
-Who takes the requests: with ``service.take_thread`` (the default) a thread of their own
-(``take_loop.TakeLoop``) takes every request as soon as DDS has it and files it, so that a
-flood is taken at the rate the node can answer busy, not at the executor's. Without it,
-the executor takes them: every rclpy executor answers a request by calling the service's
-``send_response(response, header)`` once the callback has returned, and
-``DeferredService`` takes that call over, so it gets the header and hands the request to
-the queue. Either way the worker sends the answer itself when its solve is done, and the
+Who takes the requests: by default the executor. Every rclpy executor answers a request
+by calling the service's ``send_response(response, header)`` once the callback has
+returned, and ``DeferredService`` takes that call over, so it gets the header and hands
+the request to the queue (with the others already waiting in DDS, up to TAKE_BURST).
+With ``service.take_thread`` a thread of their own (``take_loop.TakeLoop``) takes every
+request as soon as DDS has it, also while the executor is busy; under floods on a loaded
+machine it lost more than the executor's bursts (docs/benchmarks.md), so it is an
+option. Either way the worker sends the answer itself when its solve is done, and the
 executor never waits on a solve. ``test_solve_service`` pins the rclpy behaviour both
 rest on.
 """
