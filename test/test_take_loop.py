@@ -83,9 +83,11 @@ def test_a_request_is_taken_and_answered_on_the_loop_thread_with_no_executor(con
 
 def test_every_request_of_a_flood_over_dds_gets_its_own_answer(context):
     """2,000 requests at about 2,000 per second, sent through the client handle without
-    waiting for answers (as bench/flood_bench.py's clients do): each is answered, by
-    its own sequence number, with its own request's text."""
-    server = Server(context, "flood", depth=100)
+    waiting for answers (as bench/flood_bench.py's clients do): each is taken by the loop
+    and answered, by its own sequence number, with its own request's text. The DDS queue
+    holds the whole flood, so that a stall of this machine (one of about 80 ms lost 63 of
+    them at depth 100 during a full test run) tests the machine, not the loop."""
+    server = Server(context, "flood", depth=2000)
     node = rclpy.create_node("take_flood_client", context=context)
     cli = node.create_client(SolveIK, "/flood/solve_ik", qos_profile=QoSProfile(
         depth=10_000, reliability=ReliabilityPolicy.RELIABLE))
