@@ -4,7 +4,8 @@ process as they run, over DDS on loopback; every JointTrajectory reaches the con
 late (``delivery_delay``, order kept), in either bridge mode, and a teleop stream is
 executed under JTC's rules (jtc_model, 500 Hz). Its checks are behaviour, not speed: the
 largest commanded velocity, acceleration and jerk within the limits, no message rejected,
-the arm on the last target without passing it, and a held target publishing nothing.
+the arm on the last target without passing it, a held target publishing nothing, and a
+far target reached.
 
 The link delays both ways (joint_states come back through it too), and the node runs with
 its defaults (teleop.prediction)."""
@@ -167,6 +168,20 @@ def test_acceptance_delay_rule_a_teleop_stream_through_a_slow_link_keeps_the_lim
             time.sleep(1.0 / 30.0)
         time.sleep(2 * delay[1] + 0.3)
         assert client.reports[-1]["received"] == received, client.reports[-1]
+        # a far target, published once: reached along the straight tip line, in the limits
+        q_far = client.states[-1] + np.array([1.5, 0, 0, 0, 0, 0, 0])
+        T_far = robot.fk(q_far)
+        motions = client.reports[-1]["motions"]
+        publish(client, T_far)
+        assert wait_for(lambda: client.reports[-1]["motions"] > motions, 10.0)
+        assert wait_for(settled, 30.0), client.reports[-1:]
+        time.sleep(0.5)
+        report = client.reports[-1]
+        v, a, jerk = report["peaks_overall"]
+        assert report["rejected"] == 0, report
+        assert v <= 1.0 and a <= 1.0 and jerk <= 1.01, report
+        dp, dr = pose_errors(robot, client.states[-1], T_far)
+        assert dp < 1e-4 and dr < 1e-4, (dp, dr, report)
     finally:
         executor.shutdown()
         client.destroy_node()

@@ -32,6 +32,9 @@ from .trajectory import (
     stop_displacement,
 )
 
+# a motion along the curve keeps this share of each limit, checked on a sampling of its
+# quintics
+ALONG_MARGIN = 0.98
 # [s] a gap between targets longer than this ends the stream: the next target starts
 # a new one (a device that paused, a far target, a refused one)
 MAX_GAP = 0.25
@@ -228,7 +231,7 @@ def stream_motion(start: MotionState, curve: StreamCurve, begin: float, stop: fl
         along = Trajectory(times, np.array([s.position for s in states]),
                            np.array([s.velocity for s in states]),
                            np.array([s.acceleration for s in states]))
-        if keeps_limits(along, limits):
+        if keeps_limits(along, limits, ALONG_MARGIN):
             break
     else:
         return None

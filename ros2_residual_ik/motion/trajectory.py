@@ -342,8 +342,8 @@ def follow_motion(start: MotionState, goal, goal_velocity, limits: MotionLimits,
     if arrival is not None and arrival >= MIN_APPROACH:
         approach = _quintic_approach(start, brake_at, v, acc, arrival, limits)
     if approach is None:
-        traj = _ruckig(start, limits, brake_at, arrival, goal_velocity=v,
-                       goal_acceleration=acc)
+        traj = _ruckig(start, _scaled(limits, QUINTIC_MARGIN), brake_at, arrival,
+                       goal_velocity=v, goal_acceleration=acc)
         approach = _knots(traj, _phase_boundaries(traj, goal.size))
     approach.velocities[-1] = v
     approach.accelerations[-1] = acc
@@ -355,9 +355,15 @@ def follow_motion(start: MotionState, goal, goal_velocity, limits: MotionLimits,
 # [s] an approach at least this long is the controller's own quintic where it keeps
 # the limits; shorter ones are Ruckig's time-optimal profile
 MIN_APPROACH = 0.004
-# The quintic approach keeps this share of each limit: its extremes are found on a
-# sampling of it.
+# An approach keeps this share of each limit: the quintic's extremes are found on a
+# sampling of it, and the controller's quintics through Ruckig's knots (on whole
+# nanoseconds) exceed its profile by up to ~1.2 % per control tick.
 QUINTIC_MARGIN = 0.95
+
+
+def _scaled(limits: MotionLimits, share: float) -> MotionLimits:
+    return MotionLimits(limits.velocity * share, limits.acceleration * share,
+                        limits.jerk * share)
 
 
 def _quintic_approach(start: MotionState, position, velocity, acceleration,

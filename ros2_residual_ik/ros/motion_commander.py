@@ -23,6 +23,9 @@ from .conversions import joint_trajectory
 from .diagnostics import DelayWindow
 
 CONTROLLER_TICK = 0.002   # [s] a controller period (500 Hz) the lead adds to the delays
+# [ns] a plan that took longer than this and than its lead left after the delivery
+# estimate is stamped again (a far target's line)
+LATE_PLAN = 5_000_000
 
 
 class MotionCommander(Component):
@@ -156,11 +159,28 @@ class MotionCommander(Component):
         and the guard have passed it against ``request_pose`` (within ``bound`` for an
         approximate teleop goal, else the solver's tolerance). A ``motion`` planned
         already (from ``reference`` at ``takeover`` to ``goal``: a teleop stream's) is
-        sent as it is. Call under the solve lock. (plan, message)"""
+        sent as it is. A plan that took so long (over LATE_PLAN) that its message could
+        reach the controller after ``takeover`` (a far target's straight line: many
+        waypoints) is stamped again when done, the takeover as far after it: unchanged
+        if the command holds still where the motion starts, else planned once more from
+        where the command will be then. Call under the solve lock. (plan, message)"""
+        settings = planning or self._settings().trajectory
         if motion is None:
-            plan = plan_motion(solver, reference, target,
-                               planning or self._settings().trajectory, goal=goal,
-                               **options)
+            plan = plan_motion(solver, reference, target, settings, goal=goal, **options)
+            done = self.now()
+            delivery = int(self.delivery_estimate() * 1e9)
+            if done - now > max(LATE_PLAN, takeover - now - delivery):
+                lead = max(takeover - now, delivery)
+                still = (reference.is_at_rest and not self.timeline.running(done)
+                         and self.reference_state(done, done + lead).position.tobytes()
+                         == reference.position.tobytes())
+                elapsed = done - now
+                now = done
+                takeover = now + lead + (0 if still else elapsed)
+                if not still:
+                    reference = self.reference_state(now, takeover)
+                    plan = plan_motion(solver, reference, target, settings, goal=goal,
+                                       **options)
         else:
             plan = Plan(motion, solver.robot.wrap(goal))
         if solver.with_options(**options).settings.avoid_collisions:
