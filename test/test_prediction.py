@@ -94,8 +94,10 @@ def test_the_motion_along_the_curve_is_the_curve_itself():
     times = np.arange(6) * 0.02
     curve = StreamCurve(times, path(times)[0])
     begin, stop = 0.031, curve.stop_point(LIMITS)
-    motion = stream_motion(curve.state(begin), curve, begin, stop, LIMITS)
-    assert motion is not None
+    found = stream_motion(curve.state(begin), curve, begin, stop, LIMITS)
+    assert found is not None
+    motion, on_curve = found
+    assert 0.0 < on_curve <= stop - begin
     for s in np.linspace(begin, stop, 20):
         assert np.allclose(motion.at(s - begin).position, curve.state(s).position,
                            atol=1e-9)

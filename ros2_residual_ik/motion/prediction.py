@@ -29,6 +29,7 @@ from .trajectory import (
     keeps_limits,
     on_nanoseconds,
     quintic,
+    reach_state,
     stop_displacement,
 )
 
@@ -212,34 +213,39 @@ class TargetStream:
 
 
 def stream_motion(start: MotionState, curve: StreamCurve, begin: float, stop: float,
-                  limits: MotionLimits) -> Trajectory | None:
-    """The motion from ``start``, taken to be the curve's state at stream time
-    ``begin``, along the curve's knots to its state at ``stop`` (a stop point), then the
-    shortest stop on its last position; times from 0 at ``begin``. The first segment
-    joins the curve at its first knot MIN_JOIN or more after ``begin``; the segments
-    between knots are the curve's own quintics. None where the curve is not there to
-    follow (``stop`` too soon) or the motion would exceed the limits."""
+                  limits: MotionLimits) -> tuple | None:
+    """The motion from ``start``, the commanded state at stream time ``begin``, onto the
+    curve and along its knots to its state at ``stop`` (a stop point), then the shortest
+    stop on its last position; times from 0 at ``begin``. It joins the curve at its
+    first knot MIN_JOIN or more after ``begin`` where it can: by the quintic (a start on
+    the curve: the curve's own segment), else Ruckig's profile arriving on time, else
+    at a later knot. The segments between knots are the curve's own quintics. (motion,
+    when it is on the curve [s from ``begin``]), or None where the curve cannot be
+    followed within the limits (or ``stop`` comes too soon)."""
     if stop - begin < MIN_JOIN:
         return None
     knots = [k for k, t in enumerate(curve.times) if begin + MIN_JOIN <= t < stop - KNOT_MERGE]
     at_stop = curve.state(stop)
-    for first in range(len(knots) + 1):      # a later first knot: a longer, gentler join
-        inside = knots[first:]
-        times = on_nanoseconds(np.array([begin] + [curve.times[k] for k in inside]
-                                        + [stop]) - begin)
-        states = [start] + [curve.knot(k) for k in inside] + [at_stop]
-        along = Trajectory(times, np.array([s.position for s in states]),
-                           np.array([s.velocity for s in states]),
-                           np.array([s.acceleration for s in states]))
-        if keeps_limits(along, limits, ALONG_MARGIN):
-            break
-    else:
-        return None
     try:
         rest = joint_motion(at_stop, curve.positions[-1], limits)
     except TrajectoryError:
         return None
-    return along.then(rest)
+    for first in range(len(knots) + 1):      # a later knot: a longer, gentler join
+        inside = knots[first:]
+        t_join = curve.times[inside[0]] if inside else stop
+        states = [curve.knot(k) for k in inside] + [at_stop]
+        times = on_nanoseconds(np.array([curve.times[k] for k in inside] + [stop]) - t_join)
+        along = Trajectory(times, np.array([s.position for s in states]),
+                           np.array([s.velocity for s in states]),
+                           np.array([s.acceleration for s in states]))
+        if not keeps_limits(along, limits, ALONG_MARGIN):
+            continue
+        join = reach_state(start, states[0], t_join - begin, limits)
+        if join is None or not keeps_limits(join, limits, ALONG_MARGIN + 0.01):
+            continue
+        motion = join.then(along) if len(along) > 1 else join
+        return motion.then(rest), float(join.duration)
+    return None
 
 
 # [s] the next target's motion takes over this long before the running one would stop
@@ -304,9 +310,11 @@ def plan_on_stream(stream: TargetStream, state_at: Callable[[int], MotionState],
         else now + int(round(max(CURVE_TAKEOVER, delivery) * 1e9))
     start = state_at(takeover)
     begin = (takeover - origin) * 1e-9 - lag
-    motion = stream_motion(start, curve, begin, stop, limits)
-    along = motion is not None
-    if motion is None:
+    found = stream_motion(start, curve, begin, stop, limits)
+    along = found is not None
+    if along:
+        motion, on_curve = found
+    else:
         takeover = now + int(round(lead * 1e9))
         start = state_at(takeover)
         at_stop = curve.state(stop)
@@ -317,5 +325,8 @@ def plan_on_stream(stream: TargetStream, state_at: Callable[[int], MotionState],
         except TrajectoryError:
             return None
     stream.lag = lag
-    stream.along = (stream.along if repeats else takeover) if along else None
+    if not along:
+        stream.along = None
+    elif not repeats:        # the next motion repeats this one from where it joins
+        stream.along = takeover + int(round(on_curve * 1e9))
     return StreamPlan(motion, takeover, start, lag, along)

@@ -361,6 +361,31 @@ MIN_APPROACH = 0.004
 QUINTIC_MARGIN = 0.95
 
 
+def reach_state(start: MotionState, goal: MotionState, duration: float,
+                limits: MotionLimits) -> Trajectory | None:
+    """A motion from ``start`` that is in the state ``goal`` (moving) after exactly
+    ``duration`` [s]: the quintic where it keeps QUINTIC_MARGIN of the limits, else
+    Ruckig's profile of that duration within them; None where neither arrives on time."""
+    if duration < MIN_APPROACH:
+        return None
+    quintic_way = _quintic_approach(start, goal.position, goal.velocity, goal.acceleration,
+                                    duration, limits)
+    if quintic_way is not None:
+        return quintic_way
+    try:
+        traj = _ruckig(start, _scaled(limits, QUINTIC_MARGIN), goal.position, duration,
+                       goal_velocity=goal.velocity, goal_acceleration=goal.acceleration)
+    except TrajectoryError:
+        return None
+    if abs(traj.duration - duration) > KNOT_MERGE:
+        return None
+    out = _knots(traj, _phase_boundaries(traj, goal.position.size))
+    out.times[-1] = on_nanoseconds(duration)
+    out.positions[-1], out.velocities[-1], out.accelerations[-1] = (
+        goal.position, goal.velocity, goal.acceleration)
+    return out
+
+
 def _scaled(limits: MotionLimits, share: float) -> MotionLimits:
     return MotionLimits(limits.velocity * share, limits.acceleration * share,
                         limits.jerk * share)
