@@ -3,6 +3,7 @@ SRDF filter, adjacent links, obstacles, a target whose nearest solution collides
 IN_COLLISION naming the pair, DH capsules and the robot file's keys. Every solution is
 checked by FK against its target, the joint limits, and the mesh check of the original
 URDF (pinocchio on the raw meshes, not the hulls the solver checks)."""
+import functools
 import textwrap
 
 import numpy as np
@@ -29,19 +30,28 @@ def ur5():
     return load_with_srdf("ur5")
 
 
-def mesh_contact(robot, q):
-    """An independent check: pinocchio on the URDF's original meshes (no hulls), all
-    pairs but those the SRDF disables and adjacent links."""
+@functools.cache
+def _mesh_model(arm_name):
+    """pinocchio's model and collision geometry of an arm's URDF, built once per arm
+    (reading and building the meshes is what a check cost, hundreds of times a test)."""
     import pinocchio as pin
-    arm = ARMS_BY_NAME[{"ur5_robot": "ur5"}.get(robot.name, robot.name)]
+    arm = ARMS_BY_NAME[arm_name]
     xml = open(urdf_path(arm)).read()
     model = pin.buildModelFromXML(xml)
     geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION,
                                        package_dirs=collision.package_dirs())
     geom.addAllCollisionPairs()
     pin.removeCollisionPairsFromXML(model, geom, open(srdf_path(arm.name)).read(), False)
+    return model, geom
+
+
+def mesh_contact(robot, q):
+    """An independent check: pinocchio on the URDF's original meshes (no hulls), all
+    pairs but those the SRDF disables and adjacent links."""
+    import pinocchio as pin
+    model, geom = _mesh_model({"ur5_robot": "ur5"}.get(robot.name, robot.name))
     qp = robot.collision.configuration(q)
-    data, gdata = model.createData(), pin.GeometryData(geom)
+    data, gdata = model.createData(), pin.GeometryData(geom)   # fresh state every check
     return pin.computeCollisions(model, data, geom, gdata, qp, False)
 
 
@@ -398,11 +408,12 @@ def test_the_motion_check_finds_what_dense_sampling_finds():
     for a, b in zip(qs[::2], qs[1::2], strict=True):
         traj = plan_motion(solver, a, robot.fk(b), PlanningSettings(), goal=b).trajectory
         hit = first_collision(traj, checker)
-        dense = [t for t in np.arange(0.0, traj.duration, 0.001)
-                 if checker.contact(traj.at(float(t)).position) is not None]
-        if dense:
+        # the first sample in collision, if any (the later ones are not needed)
+        dense = next((t for t in np.arange(0.0, traj.duration, 0.001)
+                      if checker.contact(traj.at(float(t)).position) is not None), None)
+        if dense is not None:
             assert hit is not None, "a colliding motion passed"
-            assert hit[0] <= dense[0] + 0.002
+            assert hit[0] <= dense + 0.002
         if hit is not None:
             refused += 1
             assert checker.clearances(traj.at(hit[0]).position)[0].min() <= 0.0
