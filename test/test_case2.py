@@ -82,8 +82,13 @@ def _scipy_step(robot, objective, q, J, r, q_start, ridx, aidx, box):
         if L > U:
             return None, f, step
         res = minimize_scalar(f, bounds=(L, U), method="bounded", options={"xatol": 1e-12})
+        # the same Z(q + step(t)) on a dense grid, the grid's steps made at once (step(t)
+        # one by one cost five times the objective itself)
         grid = np.linspace(L, U, 4001)
-        vals = [f(t) for t in grid]
+        steps = np.empty((grid.size, robot.n))
+        steps[:, aidx[0]] = grid
+        steps[:, ridx] = a + grid[:, None] * b[:, 0]
+        vals = [Z(x, q_start) for x in q + steps]
         best = min(res.fun, min(vals))
         return best, f, step
     cons = LinearConstraint(b, lo[ridx] - a, hi[ridx] - a)
