@@ -4,6 +4,7 @@ here) loads through ``load_robot`` and solves FK-checked targets, or is refused 
 message that names the reason and the fix. Every chain of every URDF in both packages is
 walked too. The FK they are checked against is computed here from the XML, joint by joint,
 with scipy rotations: it shares no code with ``urdf.py``."""
+import functools
 import os
 import re
 import warnings
@@ -34,9 +35,15 @@ pytestmark = pytest.mark.skipif(bool(MISSING), reason=f"{MISSING} not installed 
 
 
 # -- an independent FK, straight from the XML ---------------------------------------------
+@functools.cache
+def xml_root(path):
+    """The parsed URDF, read once per file (the tests only read it)."""
+    return ET.parse(path).getroot()
+
+
 def xml_chain(path, base, tip):
     """The <joint> elements from base to tip, walked from the XML here."""
-    root = ET.parse(path).getroot()
+    root = xml_root(path)
     by_child = {j.find("child").get("link"): j for j in root.findall("joint")}
     chain, link = [], tip
     while link != base:
@@ -147,7 +154,7 @@ def _roots_and_leaves(root):
                          ids=[os.path.basename(f) for _, f in ALL_URDFS])
 def test_every_chain_of_every_packaged_urdf_loads_or_is_refused_with_a_fix(package, path):
     try:
-        root = ET.parse(path).getroot()
+        root = xml_root(path)
     except ET.ParseError:
         with pytest.raises(ConfigError, match="not valid XML"):
             load_robot(path, base_link="base_link", tip_link="tool0")
