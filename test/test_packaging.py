@@ -142,6 +142,8 @@ def test_require_ros_turns_a_missing_rclpy_into_a_failure(tmp_path, require):
     (tmp_path / "sitecustomize.py").write_text(textwrap.dedent(BLOCKER))
     env = dict(os.environ, RESIDUAL_IK_REQUIRE_ROS=require,
                PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    env.pop("PYTEST_ADDOPTS", None)   # the outer run's options (-v, --durations) would
+                                      # change the output read below
     proc = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
          "test/test_node.py", "test/test_client.py::test_error_code_names_match_the_srv_constants"],
