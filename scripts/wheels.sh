@@ -73,6 +73,7 @@ ROS_BUILD=(
 # The solver core's dependencies (package.xml's python3-* keys; pin is pinocchio with coal,
 # the collision model: URDF and SRDF loading, package:// meshes, convex hulls, pair-filtered
 # collision checks).
-PY_RUNTIME=(numpy scipy pyyaml numba ruckig pin==4.1.0)
+PY_KERNELS=(numpy scipy pyyaml numba)   # all that the kernels' compile imports
+PY_RUNTIME=("${PY_KERNELS[@]}" ruckig pin==4.1.0)
 # ... and the tests'.
 PY_DEPS=("${PY_RUNTIME[@]}" pytest hypothesis)
