@@ -135,6 +135,17 @@ def test_too_many_cartesian_waypoints_is_planning_failed(ik):
         ik.set_params(trajectory__cartesian=False, trajectory__cartesian_max_waypoints=1000)
 
 
+def held_for(ik, traj):
+    """How long ``traj`` holds still at its start [s]: trajectory.replan_lead, or longer
+    where the delivery estimate is (a message must reach the controller before it
+    moves)."""
+    t = point_times(traj)
+    held = t[1] if np.array_equal(traj.points[0].positions, traj.points[1].positions) \
+        else 0.0
+    assert held >= replan_lead(ik) - 1e-9
+    return held
+
+
 def replan_lead(ik):
     """[s] a new motion starts this long after the message's stamp (held still till then)."""
     return ik.node.get_parameter("trajectory.replan_lead").value
@@ -150,8 +161,9 @@ def point_times(traj):
 def test_velocity_and_acceleration_scaling_time_the_published_trajectory(
         ik, velocity_scaling, acceleration_scaling):
     """From rest at Q_HOME, the trajectory the node publishes holds still for
-    trajectory.replan_lead, then lasts the slowest joint's hand-computed jerk-limited
-    rest-to-rest time at the scaled limits; no knot exceeds them."""
+    trajectory.replan_lead (or the delivery estimate, if longer), then lasts the slowest
+    joint's hand-computed jerk-limited rest-to-rest time at the scaled limits; no knot
+    exceeds them."""
     robot = ik.robot
     T = goal(robot)
     assert all(r.successful for r in ik.set_params(
@@ -166,7 +178,7 @@ def test_velocity_and_acceleration_scaling_time_the_published_trajectory(
         q_goal = np.array(traj.points[-1].positions)
         v = robot.max_velocity * velocity_scaling
         a = robot.max_acceleration * acceleration_scaling
-        expected = replan_lead(ik) + max(rest_to_rest_time(*x)
+        expected = held_for(ik, traj) + max(rest_to_rest_time(*x)
                                          for x in zip(q_goal - Q_HOME, v, a, robot.max_jerk,
                                                       strict=False))
         assert point_times(traj)[-1] == pytest.approx(expected, abs=1e-6)
@@ -192,7 +204,7 @@ def test_scaling_out_of_range_is_refused_and_the_old_value_kept(ik):
     res = ik.call(request_for(T, seed=Q_HOME, publish_trajectory=True))
     assert_good_solution(robot, res, T)
     q_goal = np.array(res.trajectory.points[-1].positions)
-    full = replan_lead(ik) + max(rest_to_rest_time(*x) for x in zip(
+    full = held_for(ik, res.trajectory) + max(rest_to_rest_time(*x) for x in zip(
         q_goal - Q_HOME, robot.max_velocity, robot.max_acceleration, robot.max_jerk, strict=False))
     assert point_times(res.trajectory)[-1] == pytest.approx(full, abs=1e-6)
 

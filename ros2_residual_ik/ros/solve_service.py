@@ -418,7 +418,9 @@ class SolveService(Component):
         if call.publish_trajectory:
             with self._slot.lock:
                 now = commander.now()
-                takeover = commander.takeover(now)
+                # a message that reaches the controller after its takeover would be
+                # sampled inside a motion that has already begun
+                takeover = commander.takeover(now, cover_delivery=True)
                 plan, out.trajectory = commander.move(
                     solver, T, result.q, now, takeover,
                     commander.reference_state(now, takeover, seed), call.target,
