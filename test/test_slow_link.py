@@ -149,14 +149,19 @@ def test_acceptance_delay_rule_a_teleop_stream_through_a_slow_link_keeps_the_lim
             r = client.reports[-1] if client.reports else None
             return r is not None and r["received"] > 10 and not r["moving"] \
                 and r["waiting"] == 0
-        assert wait_for(settled, 30.0), client.reports[-1:]
-        time.sleep(0.5)                      # the last joint_states come through the link
-        report = client.reports[-1]
-        v, a, jerk = report["peaks_overall"]
-        assert report["rejected"] == 0, report
-        assert v <= 1.0 and a <= 1.0 and jerk <= 1.01, report
-        dp, dr = pose_errors(robot, client.states[-1], T_last)
-        assert dp < 1e-4 and dr < 1e-4, (dp, dr, report)
+        def settles_on(T):
+            """The controller at rest, every message taken, the limits kept throughout
+            and the arm on ``T``; its report."""
+            assert wait_for(settled, 30.0), client.reports[-1:]
+            time.sleep(0.5)                  # the last joint_states come through the link
+            report = client.reports[-1]
+            v, a, jerk = report["peaks_overall"]
+            assert report["rejected"] == 0, report
+            assert v <= 1.0 and a <= 1.0 and jerk <= 1.01, report
+            dp, dr = pose_errors(robot, client.states[-1], T)
+            assert dp < 1e-4 and dr < 1e-4, (dp, dr, report)
+            return report
+        report = settles_on(T_last)
         # the stream stopped: the arm came to rest on its last target without passing it
         u = (p_last - p_prev) / np.linalg.norm(p_last - p_prev)
         past = [float((robot.fk(q)[:3, 3] - p_last) @ u) for q in client.states[stopped:]]
@@ -174,14 +179,7 @@ def test_acceptance_delay_rule_a_teleop_stream_through_a_slow_link_keeps_the_lim
         motions = client.reports[-1]["motions"]
         publish(client, T_far)
         assert wait_for(lambda: client.reports[-1]["motions"] > motions, 10.0)
-        assert wait_for(settled, 30.0), client.reports[-1:]
-        time.sleep(0.5)
-        report = client.reports[-1]
-        v, a, jerk = report["peaks_overall"]
-        assert report["rejected"] == 0, report
-        assert v <= 1.0 and a <= 1.0 and jerk <= 1.01, report
-        dp, dr = pose_errors(robot, client.states[-1], T_far)
-        assert dp < 1e-4 and dr < 1e-4, (dp, dr, report)
+        settles_on(T_far)
     finally:
         executor.shutdown()
         client.destroy_node()

@@ -123,14 +123,15 @@ class StreamCurve:
 
 
 class TargetStream:
-    """The last ``window`` targets' joint solutions with their times [s] and receipts.
+    """The last ``window`` targets' joint solutions with their times [s] and how late they
+    were received.
 
     Times are the targets' stamps when they have them, else their receipt, on the
     stream's own regular clock: each target's time is the last one's plus the period
-    (or a whole number of periods, for targets that never came), moved 3 % of the
-    way toward its stamp; the period is the mean interval since the stream began. A publisher that
-    stamps late under load, or two targets stamped together after a stall, would
-    otherwise bend the curve (its velocity is a difference of positions over a
+    (or a whole number of periods, for targets that never came), moved 3 % of the way
+    toward its stamp; the period is the mean interval since the stream began. A
+    publisher that stamps late under load, or two targets stamped together after a
+    stall, would otherwise bend the curve (its velocity is a difference of positions over a
     difference of times). Times are kept from ``origin`` (the first target's whole
     second: clock seconds near 1.8e9 resolve only 0.2 us). Solutions are filed as
     given: the caller takes each on the turn nearest the last."""
@@ -142,7 +143,6 @@ class TargetStream:
         self._times: deque = deque(maxlen=window)
         self._positions: deque = deque(maxlen=window)
         self._offsets: deque = deque(maxlen=window)    # receipt clock - time [s]
-        self._received: deque = deque(maxlen=window)   # receipt clock [s]
         self.lag: float | None = None                  # [s] of the command behind it
         self.along: int | None = None    # [ns] since when the command runs along it
         self.origin = 0.0
@@ -158,7 +158,7 @@ class TargetStream:
         return self._positions[-1] if self._positions else None
 
     def reset(self) -> None:
-        for d in (self._times, self._positions, self._offsets, self._received):
+        for d in (self._times, self._positions, self._offsets):
             d.clear()
         self.lag = self.along = self._stamp = self._period = None
 
@@ -193,7 +193,6 @@ class TargetStream:
         self._times.append(regular)
         self._positions.append(q)
         self._offsets.append(float(received) - self.origin - regular)
-        self._received.append(float(received) - self.origin)
 
     def curve(self) -> StreamCurve | None:
         """The curve through the window, or None with fewer than three targets."""

@@ -333,21 +333,12 @@ def follow_motion(start: MotionState, goal, goal_velocity, limits: MotionLimits,
                               f"{acc.tolist()} exceeds the limits")
     if not np.any(v):
         return joint_motion(start, goal, limits, arrival)
-    stop = brake_motion(MotionState(np.zeros_like(v), v, acc), limits)
-    brake_at = goal - stop.positions[-1]
     if not (np.all(np.isfinite(start.position)) and np.all(np.isfinite(start.velocity))
             and np.all(np.isfinite(start.acceleration)) and np.all(np.isfinite(goal))):
         raise TrajectoryError("start and goal must be finite")
-    approach = None
-    if arrival is not None and arrival >= MIN_APPROACH:
-        approach = _quintic_approach(start, brake_at, v, acc, arrival, limits)
-    if approach is None:
-        traj = _ruckig(start, _scaled(limits, QUINTIC_MARGIN), brake_at, arrival,
-                       goal_velocity=v, goal_acceleration=acc)
-        approach = _knots(traj, _phase_boundaries(traj, goal.size))
-    approach.velocities[-1] = v
-    approach.accelerations[-1] = acc
-    approach.positions[-1] = brake_at
+    stop = brake_motion(MotionState(np.zeros_like(v), v, acc), limits)
+    brake_at = goal - stop.positions[-1]
+    approach = _approach(start, MotionState(brake_at, v, acc), arrival, limits)
     stop.positions += brake_at
     return approach.then(stop)
 
@@ -368,19 +359,30 @@ def reach_state(start: MotionState, goal: MotionState, duration: float,
     Ruckig's profile of that duration within them; None where neither arrives on time."""
     if duration < MIN_APPROACH:
         return None
-    quintic_way = _quintic_approach(start, goal.position, goal.velocity, goal.acceleration,
-                                    duration, limits)
-    if quintic_way is not None:
-        return quintic_way
     try:
-        traj = _ruckig(start, _scaled(limits, QUINTIC_MARGIN), goal.position, duration,
-                       goal_velocity=goal.velocity, goal_acceleration=goal.acceleration)
+        out = _approach(start, goal, duration, limits)
     except TrajectoryError:
         return None
-    if abs(traj.duration - duration) > KNOT_MERGE:
+    if abs(out.duration - duration) > KNOT_MERGE:
         return None
-    out = _knots(traj, _phase_boundaries(traj, goal.position.size))
     out.times[-1] = on_nanoseconds(duration)
+    return out
+
+
+def _approach(start: MotionState, goal: MotionState, duration: float | None,
+              limits: MotionLimits) -> Trajectory:
+    """From ``start`` to the moving state ``goal``: the quintic over ``duration`` where
+    that is at least MIN_APPROACH and keeps QUINTIC_MARGIN of the limits, else Ruckig's
+    profile within that share, ``duration`` long or as short after it as the limits
+    allow; its last knot is ``goal`` exactly. Raises TrajectoryError."""
+    if duration is not None and duration >= MIN_APPROACH:
+        way = _quintic_approach(start, goal.position, goal.velocity, goal.acceleration,
+                                duration, limits)
+        if way is not None:
+            return way
+    traj = _ruckig(start, _scaled(limits, QUINTIC_MARGIN), goal.position, duration,
+                   goal_velocity=goal.velocity, goal_acceleration=goal.acceleration)
+    out = _knots(traj, _phase_boundaries(traj, goal.position.size))
     out.positions[-1], out.velocities[-1], out.accelerations[-1] = (
         goal.position, goal.velocity, goal.acceleration)
     return out

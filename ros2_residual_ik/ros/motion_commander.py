@@ -172,8 +172,8 @@ class MotionCommander(Component):
             if done - now > max(LATE_PLAN, takeover - now - delivery):
                 lead = max(takeover - now, delivery)
                 still = (reference.is_at_rest and not self.timeline.running(done)
-                         and self.reference_state(done, done + lead).position.tobytes()
-                         == reference.position.tobytes())
+                         and np.array_equal(self.reference_state(done, done + lead).position,
+                                            reference.position))
                 elapsed = done - now
                 now = done
                 takeover = now + lead + (0 if still else elapsed)
