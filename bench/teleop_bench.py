@@ -9,11 +9,12 @@ that delivers each message late.
     .venv/bin/python bench/teleop_bench.py --render bench/results/teleop_bench-X.json  # no run
 
 For each robot the IK node runs as a subprocess (its defaults, config/<robot>.yaml) in a DDS
-domain of its own. This process runs the mock controller (ros2_residual_ik.ros.mock_controller,
-joint_states at 100 Hz from its command) with a delivery delay drawn uniformly in
-[0, --delays] ms per message, order kept, counted from the controller's receipt (on top of
-the transport) or, with --delay-from stamp, from the node's stamp. One run per (robot,
-target rate, bridge mode, delay), each from home on a fresh controller, in phases:
+domain of its own, and so does the mock controller (ros2_residual_ik.ros.mock_controller,
+joint_states at 100 Hz from its command), as JTC runs beside the node, with a delivery
+delay drawn uniformly in [0, --delays] ms per message, order kept, counted from the
+controller's receipt (on top of the transport) or, with --delay-from stamp, from the
+node's stamp. One run per (robot, target rate, bridge mode, delay), each from home on a
+fresh controller, in phases:
 
 1. circle: target_pose along a 5 cm circle at 0.25 Hz (7.9 cm/s at the tip) for --seconds;
    the steady part is from 1 s after the first target to the last;
@@ -131,6 +132,7 @@ class Bench(BenchClient):
         from rcl_interfaces.srv import GetParameters
         from trajectory_msgs.msg import JointTrajectory
         super().__init__(domain, "teleop_bench")
+        self.domain = domain
         self.robot = robot
         self.param_cli = self.node.create_client(GetParameters, "residual_ik/get_parameters")
         self.messages = []             # (receipt [ns], points) of every joint_trajectory
@@ -156,47 +158,116 @@ class Bench(BenchClient):
             return [m for m in self.messages if t0 <= m[0] < t1]
 
 
+def _serve_controller(conn, domain, overrides):
+    """The mock controller's process: it spins here while a thread answers the bench's
+    questions over ``conn``, until "close"."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = MockJointTrajectoryController(context=ctx, parameter_overrides=[
+        Parameter(name, value=value) for name, value in overrides.items()])
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    closing = threading.Event()
+
+    def answer():
+        while True:
+            question, arg = conn.recv()
+            history = node.history
+            if question == "close":
+                closing.set()
+                return
+            if question == "latest":
+                conn.send(history[-1] if history else None)
+            elif question == "at_rest":
+                conn.send(_at_rest(list(history), node.report().waiting, arg))
+            elif question == "connected":
+                conn.send(node.connected())
+            elif question == "moved":
+                conn.send(any(np.any(v) for _, _, v, _ in list(history)[-arg:]))
+            elif question == "result":
+                conn.send({"history": list(history), "rejected": node.rejected,
+                           "received": node.received, "delays": list(node.delays),
+                           "deliveries": list(node.deliveries)})
+    threading.Thread(target=answer, daemon=True).start()
+    conn.send("ready")
+    while not closing.is_set():
+        executor.spin_once(timeout_sec=0.05)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    conn.send("closed")
+
+
 class Controller:
-    """A mock controller of this process, spinning on its own thread."""
+    """A mock controller in a process of its own, as JTC runs beside the node. In this
+    process its receipts and joint_states waited on the bench's own work: stamp to
+    controller p99 25-118 ms with no added delay (bench/results/teleop-final)."""
 
     def __init__(self, bench, robot_file, q0, from_desired, delay_ms, seed, seconds,
                  delay_from="receipt"):
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.parameter import Parameter
+        overrides = {
+            "robot_file": robot_file,
+            "initial_positions": [float(x) for x in q0],
+            "interpolate_from_desired_state": bool(from_desired),
+            "history_length": int(600 * (seconds + 5)),
+            "delivery_delay": 0.0,
+            "delivery_delay_max": float(delay_ms) * 1e-3,
+            "delivery_seed": int(seed),
+            "delivery_delay_from": delay_from}
+        spawn = multiprocessing.get_context("spawn")
+        self._conn, child = spawn.Pipe()
+        self._process = spawn.Process(target=_serve_controller,
+                                      args=(child, bench.domain, overrides), daemon=True)
+        self._process.start()
+        if not self._conn.poll(60.0) or self._conn.recv() != "ready":
+            self._process.kill()
+            raise RuntimeError("the mock controller's process did not start")
 
-        from ros2_residual_ik.ros.mock_controller import MockJointTrajectoryController
-        self.node = MockJointTrajectoryController(context=bench.ctx, parameter_overrides=[
-            Parameter("robot_file", value=robot_file),
-            Parameter("initial_positions", value=[float(x) for x in q0]),
-            Parameter("interpolate_from_desired_state", value=bool(from_desired)),
-            Parameter("history_length", value=int(600 * (seconds + 5))),
-            Parameter("delivery_delay", value=0.0),
-            Parameter("delivery_delay_max", value=float(delay_ms) * 1e-3),
-            Parameter("delivery_seed", value=int(seed)),
-            Parameter("delivery_delay_from", value=delay_from)])
-        self.executor = SingleThreadedExecutor(context=bench.ctx)
-        self.executor.add_node(self.node)
-        threading.Thread(target=self.executor.spin, daemon=True).start()
+    def _ask(self, question, arg=None):
+        self._conn.send((question, arg))
+        return self._conn.recv()
+
+    def wait_connected(self, timeout=30.0):
+        """Wait until the IK node and this controller have discovered each other, then a
+        second more (joint_states reach the node); False if they did not within
+        ``timeout`` [s]."""
+        ok = wait_for(lambda: self._ask("connected"), timeout, 0.05)
+        time.sleep(1.0)
+        return ok
 
     def latest(self):
         """The last commanded (time, position, velocity, acceleration), or None."""
-        history = self.node.history
-        return history[-1] if history else None
+        return self._ask("latest")
 
-    def history(self):
-        return list(self.node.history)
+    def at_rest(self, since_s=0.3):
+        return self._ask("at_rest", since_s)
+
+    def moved(self, ticks=50):
+        """Any of the last ``ticks`` commanded states moves."""
+        return self._ask("moved", ticks)
+
+    def result(self):
+        """{"history", "rejected", "received", "delays" [ns]}."""
+        return self._ask("result")
 
     def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
+        try:
+            self._ask("close")
+        except (EOFError, OSError):
+            pass
+        self._process.join(10.0)
+        if self._process.is_alive():
+            self._process.kill()
 
 
-def at_rest(ctl, since_s=0.3):
+def _at_rest(history, waiting, since_s):
     """The command has not moved for ``since_s`` and nothing waits for delivery."""
-    if ctl.node.report().waiting:
-        return False
-    history = ctl.history()            # a copy: the controller's thread appends
-    if not history:
+    if waiting or not history:
         return False
     t_last = history[-1][0]
     for t, _, v, a in reversed(history):
@@ -257,15 +328,15 @@ def phase_far(bench, robot, config, from_desired, delay_ms, seed, args):
     ctl = Controller(bench, config, paper.THETA_0, from_desired, delay_ms, seed, 20.0,
                      args.delay_from)
     try:
-        time.sleep(1.0)               # joint_states at theta(0) reach the node
+        ctl.wait_connected()          # joint_states at theta(0) reach the node
         T = robot.fk(paper.THETA_1)
         t_sent, _ = bench.publish(T)
-        moved = wait_for(lambda: any(np.any(v) for _, _, v, _ in ctl.history()[-50:]), 2.0,
-                         0.02)
+        moved = wait_for(ctl.moved, 2.0, 0.02)
         if moved:
-            wait_for(lambda: at_rest(ctl, 0.5), 15.0, 0.1)
-        history = [h for h in ctl.history() if h[0] >= t_sent]
-        rejected = ctl.node.rejected
+            wait_for(lambda: ctl.at_rest(0.5), 15.0, 0.1)
+        result = ctl.result()
+        history = [h for h in result["history"] if h[0] >= t_sent]
+        rejected = result["rejected"]
     finally:
         ctl.close()
     q = history[-1][1]
@@ -374,19 +445,20 @@ def run_case(bench, robot, config, rate, from_desired, delay_ms, args, seed, kee
     total = args.seconds + args.held + args.stop + 10
     ctl = Controller(bench, config, q0, from_desired, delay_ms, seed, total, args.delay_from)
     try:
-        time.sleep(1.0)   # joint_states reach the node; its last motion has ended
+        ctl.wait_connected()   # joint_states reach the node; its last motion has ended
         circle_sent = phase_circle(bench, T0, rate, args.seconds)
         T_held = circle(T0, (len(circle_sent) - 1) / rate)
         reached, held_messages, _ = phase_held(bench, robot, ctl, T_held, args.held)
         k0 = len(circle_sent) - 1
         stop_sent = paced(rate, int(args.stop * rate),
                           lambda k: bench.publish(circle(T0, (k0 + k + 1) / rate)))
-        wait_for(lambda: at_rest(ctl), 5.0, 0.05)
+        wait_for(ctl.at_rest, 5.0, 0.05)
         time.sleep(0.2)
-        history = ctl.history()
-        node = ctl.node
-        rejected, received = node.rejected, node.received
-        delays = np.array(node.delays) * 1e-6
+        result = ctl.result()
+        history = result["history"]
+        rejected, received = result["rejected"], result["received"]
+        delays = np.array(result["delays"]) * 1e-6
+        receipts = np.array([r - st for st, r, _ in result["deliveries"] if st]) * 1e-6
     finally:
         ctl.close()
     t, P, V, A = arrays([h for h in history if h[0] >= circle_sent[0][0]])
@@ -401,6 +473,7 @@ def run_case(bench, robot, config, rate, from_desired, delay_ms, args, seed, kee
         "inside_joint_limits": bool(all(robot.within_limits(q, tol=1e-9) for q in P)),
         "rejected": rejected, "received": received,
         "stamp_to_controller_ms": percentiles(delays),
+        "stamp_to_receipt_ms": percentiles(receipts),
         "points_per_message": percentiles([m[1] for m in messages]),
         "messages": len(messages),
         "held": {"reached": reached is not None,
@@ -472,7 +545,7 @@ def run_robot(name, args, domain):
                     progress("  " + run_summary(run))
         if args.calls:
             ctl = Controller(bench, config, home(robot), False, 0, 0, 1.0)
-            time.sleep(1.0)
+            ctl.wait_connected()
             progress(f"{robot.name}: {args.calls} service calls beside get_parameters")
             out["service"] = service_round_trips(bench, robot, args.calls,
                                                  np.random.default_rng(args.seed))
@@ -601,21 +674,24 @@ def markdown(report):
         lines.append(f"| {what} | {required} | {summary(key, verdicts[key])} | "
                      f"{met(verdicts[key])} |")
     lines += ["", "## Per run: delivery, messages, stop, far target", "",
-              "| robot | rate | bridge | delay ms | stamp→controller median / p99 / max ms "
-              "| messages | points/msg median (max) | settled after the stop mm "
+              "| robot | rate | bridge | delay ms | stamp→receipt median / p99 / max ms "
+              "| stamp→controller median / p99 / max ms | messages | points/msg median (max) "
+              "| settled after the stop mm "
               "| far: position / orientation error, max v / a / jerk × limit, motion s |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in report["robots"]:
         for run in r["runs"]:
             d, pts, far = run["stamp_to_controller_ms"], run["points_per_message"], \
                 run.get("far")
+            rc = run.get("stamp_to_receipt_ms", {})
             far_text = "—" if far is None else (
                 f"{far['position_error']:.2g} / {far['orientation_error']:.2g}, "
                 f"{far['max_velocity_ratio']:.3f} / {far['max_acceleration_ratio']:.3f} / "
                 f"{far['max_jerk_ratio']:.3f}, {far['motion_s']:.2f}")
             lines.append(
                 f"| {r['robot']} | {run['rate_hz']:g} Hz | {run['bridge']} | "
-                f"{run['delay_ms']:g} | {fmt(d.get('median'), 1)} / {fmt(d.get('p99'), 1)} / "
+                f"{run['delay_ms']:g} | {fmt(rc.get('median'), 1)} / {fmt(rc.get('p99'), 1)} / "
+                f"{fmt(rc.get('max'), 1)} | {fmt(d.get('median'), 1)} / {fmt(d.get('p99'), 1)} / "
                 f"{fmt(d.get('max'), 1)} | {run['messages']} | {fmt(pts.get('median'), 0)} "
                 f"({fmt(pts.get('max'), 0)}) | {run['stop']['settled_error_mm']:.2f} | "
                 f"{far_text} |")

@@ -181,7 +181,8 @@ class MockJointTrajectoryController(Node):
                 + (f"{lo:g} s" if hi == lo else f"uniform {lo:g}-{hi:g} s")
                 + (" after its stamp" if self._from_stamp else " after receipt")
                 + " (order kept)")
-        self.create_subscription(JointTrajectory, "joint_trajectory", self._on_trajectory, 10)
+        self._trajectory_sub = self.create_subscription(
+            JointTrajectory, "joint_trajectory", self._on_trajectory, 10)
         self._state_pub = self.create_publisher(JointState, "joint_states", 10)
         self._report_pub = self.create_publisher(String, "~/report", QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -201,6 +202,12 @@ class MockJointTrajectoryController(Node):
         self._logged_at = 0
         self._report_period = int(float(values["report_period"]) * 1e9)
         self.create_timer(min(0.1, float(values["report_period"]) or 0.1), self._check_report)
+
+    def connected(self) -> bool:
+        """Something subscribes to joint_states and publishes joint_trajectory (an IK node
+        has discovered this controller)."""
+        return (self._state_pub.get_subscription_count() > 0
+                and self._trajectory_sub.get_publisher_count() > 0)
 
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds
