@@ -209,13 +209,13 @@ class Controller:
     controller p99 25-118 ms with no added delay (bench/results/teleop-final)."""
 
     def __init__(self, bench, robot_file, q0, from_desired, delay_ms, seed, seconds,
-                 delay_from="receipt"):
+                 delay_from="receipt", delay_min_ms=0.0):
         overrides = {
             "robot_file": robot_file,
             "initial_positions": [float(x) for x in q0],
             "interpolate_from_desired_state": bool(from_desired),
             "history_length": int(600 * (seconds + 5)),
-            "delivery_delay": 0.0,
+            "delivery_delay": float(delay_min_ms) * 1e-3,
             "delivery_delay_max": float(delay_ms) * 1e-3,
             "delivery_seed": int(seed),
             "delivery_delay_from": delay_from}

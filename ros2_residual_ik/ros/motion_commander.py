@@ -19,7 +19,7 @@ from ..motion.trajectory import MotionState, Trajectory
 from ..oracle import pose_errors
 from .codes import INVALID_MOTION_PLAN, RequestError
 from .component import Component
-from .conversions import joint_trajectory
+from .conversions import joint_trajectory, joint_trajectory_bytes
 from .diagnostics import DelayWindow
 
 CONTROLLER_TICK = 0.002   # [s] a controller period (500 Hz) the lead adds to the delays
@@ -152,7 +152,7 @@ class MotionCommander(Component):
              takeover: int, reference: MotionState, request_pose: PoseStamped,
              frame_pose: np.ndarray, bound: float | None = None,
              planning: PlanningSettings | None = None, motion: Trajectory | None = None,
-             **options) -> tuple:
+             message: bool = False, **options) -> tuple:
         """Plan from ``reference`` to ``goal`` (with ``planning``, default the node's
         trajectory settings) and send it: the running trajectory until ``takeover``,
         then the new motion, stamped ``now``, once the collision check (with geometry)
@@ -163,7 +163,10 @@ class MotionCommander(Component):
         reach the controller after ``takeover`` (a far target's straight line: many
         waypoints) is stamped again when done, the takeover as far after it: unchanged
         if the command holds still where the motion starts, else planned once more from
-        where the command will be then. Call under the solve lock. (plan, message)"""
+        where the command will be then. It is published serialized
+        (``joint_trajectory_bytes``); with ``message`` the JointTrajectory is built too (a
+        service's answer carries it). Call under the solve lock. (plan, JointTrajectory
+        or None)"""
         settings = planning or self._settings().trajectory
         if motion is None:
             plan = plan_motion(solver, reference, target, settings, goal=goal, **options)
@@ -188,8 +191,9 @@ class MotionCommander(Component):
         traj = self.timeline.prefix(now, takeover, reference).then(plan.trajectory)
         self._guard.verify(solver.with_options(**options).settings, solver.robot,
                            request_pose, plan.goal, frame_pose, traj, bound)
-        msg = joint_trajectory(solver.robot.joint_names, traj, now)
-        self._publisher.publish(msg)
+        names = solver.robot.joint_names
+        self._publisher.publish(joint_trajectory_bytes(names, traj, now))
+        msg = joint_trajectory(names, traj, now) if message else None
         self.publish_delay.add((self.now() - now) * 1e-9)
         self.timeline.sent(now, traj)
         self._counters.count("trajectories_published")

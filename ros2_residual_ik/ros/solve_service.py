@@ -424,7 +424,7 @@ class SolveService(Component):
                 plan, out.trajectory = commander.move(
                     solver, T, result.q, now, takeover,
                     commander.reference_state(now, takeover, seed), call.target,
-                    frame_pose, **options)
+                    frame_pose, message=True, **options)
             out.q = plan.goal
             out.message += f"; motion of {plan.trajectory.duration:.3f} s published"
         else:
