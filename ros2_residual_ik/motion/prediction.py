@@ -95,30 +95,43 @@ class StreamCurve:
         if no point of the curve is early enough."""
         goal = self.positions[-1]
 
-        def passes(s):
+        def passing(s):
+            """How far the stop from ``s`` lands past the goal, along the motion (> 0:
+            it passes), scaled by the speed."""
             st = self.state(s)
-            speed = float(np.linalg.norm(st.velocity))
-            if speed == 0.0:
-                return False
             landing = st.position + stop_displacement(st.velocity, st.acceleration, limits)
-            return float((landing - goal) @ st.velocity) > 0.0
+            return float((landing - goal) @ st.velocity)
         hi = float(self.times[-1])
-        if not passes(hi):
+        f_hi = passing(hi)
+        if f_hi <= 0.0:
             return hi
         lo = None
         for k in range(len(self.times) - 2, -1, -1):
-            if not passes(float(self.times[k])):
-                lo = float(self.times[k])
+            f = passing(float(self.times[k]))
+            if f <= 0.0:
+                lo, f_lo = float(self.times[k]), f
                 break
-            hi = float(self.times[k])
+            hi, f_hi = float(self.times[k]), f
         if lo is None:
             return None
-        while hi - lo > resolution:
-            mid = 0.5 * (lo + hi)
-            if passes(mid):
-                hi = mid
+        # the secant's root, bracketed by two points half the resolution either side of it:
+        # on a smooth curve one round closes the bracket; bisection after a few
+        for round_ in range(40):
+            if hi - lo <= resolution:
+                break
+            if round_ < 4:
+                mid = lo + (hi - lo) * (-f_lo) / (f_hi - f_lo)
+                points = (max(lo, mid - 0.5 * resolution), min(hi, mid + 0.5 * resolution))
             else:
-                lo = mid
+                points = (0.5 * (lo + hi),)
+            for x in points:
+                if not lo < x < hi:
+                    continue
+                f = passing(x)
+                if f > 0.0:
+                    hi, f_hi = x, f
+                    break
+                lo, f_lo = x, f
         return lo
 
 

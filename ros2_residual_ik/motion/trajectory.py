@@ -170,11 +170,16 @@ class Trajectory:
         with time starting at 0."""
         inside = np.flatnonzero((self.times > t0 + KNOT_MERGE)
                                 & (self.times < t1 - KNOT_MERGE))
-        times = [t0] + [float(self.times[k]) for k in inside]
-        if t1 > t0 + KNOT_MERGE:
-            times.append(t1)
-        return _from_states(on_nanoseconds(np.array(times) - t0),
-                            [self.at(t) for t in times])
+        ends = [self.at(t0)] + ([self.at(t1)] if t1 > t0 + KNOT_MERGE else [])
+        times = np.concatenate([[t0], self.times[inside], [t1][:len(ends) - 1]])
+
+        def rows(field, values):
+            return np.vstack([getattr(ends[0], field)[None, :], values[inside]]
+                             + [getattr(e, field)[None, :] for e in ends[1:]])
+        # the knots inside are taken as they are: the state at a knot is the knot
+        return Trajectory(on_nanoseconds(times - t0), rows("position", self.positions),
+                          rows("velocity", self.velocities),
+                          rows("acceleration", self.accelerations))
 
     def then(self, other: Trajectory) -> Trajectory:
         """This trajectory followed by ``other``, whose first knot is this one's last."""

@@ -52,6 +52,12 @@ class DelayWindow:
             with self._lock:
                 self._values.append(float(seconds))
 
+    def largest(self) -> float | None:
+        """The largest [s], None before the first (the delivery estimate reads it per
+        motion: max() over the deque, not numpy's percentile of a copy)."""
+        with self._lock:
+            return max(self._values) if self._values else None
+
     def percentile(self, q: float) -> float | None:
         """The ``q`` percentile [s], None before the first."""
         with self._lock:

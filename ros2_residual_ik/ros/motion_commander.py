@@ -69,8 +69,8 @@ class MotionCommander(Component):
         largest of this node's last 200 stamp-to-publish delays plus the largest of the
         joint_states' recent stamp-to-receipt delays (the link, taken as the same both
         ways) plus a controller tick."""
-        own = self.publish_delay.percentile(100) or 0.0
-        link = self._joint_states.link_delay.percentile(100) or 0.0
+        own = self.publish_delay.largest() or 0.0
+        link = self._joint_states.link_delay.largest() or 0.0
         return own + link + CONTROLLER_TICK
 
     def takeover(self, now: int, cover_delivery: bool = False) -> int:
