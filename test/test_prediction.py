@@ -11,6 +11,7 @@ from ros2_residual_ik.model.config import find_robot_config
 from ros2_residual_ik.motion.jtc_model import JointTrajectoryControllerModel, Message
 from ros2_residual_ik.motion.planning import CommandTimeline, PlanningSettings, motion_limits
 from ros2_residual_ik.motion.prediction import (
+    LAG_HEADROOM,
     StreamCurve,
     TargetStream,
     plan_on_stream,
@@ -108,11 +109,13 @@ def test_the_motion_along_the_curve_is_the_curve_itself():
 # -- a stream through the controller model --------------------------------------------------
 
 def follow_circle(robot_name, rate, delay_max, from_desired, prediction=True, seconds=3.0,
-                  seed=1):
+                  seed=1, estimate=None, lags=None):
     """The node's teleop rule (plan_on_stream, else a stop on the target) on a circle at
     ``rate`` Hz, each message delivered a uniform [0, delay_max] s late (order kept),
-    executed by the JTC model at 500 Hz; then the stream stops. (robot, commanded
-    states per tick, tick times [ns], targets sent (time [ns], tip), rejected)."""
+    executed by the JTC model at 500 Hz; then the stream stops. ``estimate(k)``: the
+    delivery estimate [s] at target k (default the delay plus 5 ms); ``lags`` gets
+    (k, the stream's lag). (robot, commanded states per tick, tick times [ns], targets
+    sent (time [ns], tip), rejected)."""
     robot = load_robot(find_robot_config(robot_name))
     solver = Solver(robot)
     limits = motion_limits(robot, PlanningSettings())
@@ -122,8 +125,9 @@ def follow_circle(robot_name, rate, delay_max, from_desired, prediction=True, se
     timeline, stream = CommandTimeline(), TargetStream()
     period = int(round(1e9 / rate))
     t0 = 1_797_000_000 * 1_000_000_000
-    delivery = delay_max + 0.005          # what the node estimates (own delay + link)
-    lead = max(0.02, delivery)
+    if estimate is None:                  # what the node estimates (own delay + link)
+        def estimate(k):
+            return delay_max + 0.005
     inbox, sent, last = [], [], 0
 
     def state_at(t):
@@ -134,6 +138,8 @@ def follow_circle(robot_name, rate, delay_max, from_desired, prediction=True, se
         now = stamp + MS
         T = circle(T0, k / rate)
         sent.append((stamp, T[:3, 3].copy()))
+        delivery = estimate(k)
+        lead = max(0.02, delivery)
         takeover = now + int(lead * 1e9)
         reference = state_at(takeover)
         seed_q = stream.latest if len(stream) else reference.position
@@ -144,6 +150,8 @@ def follow_circle(robot_name, rate, delay_max, from_desired, prediction=True, se
             plan = plan_on_stream(stream, state_at, now, delivery, lead, limits)
             if plan is not None:
                 motion, takeover, reference = plan.trajectory, plan.takeover, plan.start
+                if lags is not None:
+                    lags.append((k, plan.lag))
         if motion is None:
             motion = joint_motion(reference, q, limits)
         traj = timeline.prefix(now, takeover, reference).then(motion)
@@ -218,3 +226,22 @@ def test_prediction_ends_the_bang_bang_of_stopping_on_every_target():
     assert without["steady_a"] >= 0.9                 # full acceleration every period
     assert with_prediction["steady_a"] <= 0.25 * without["steady_a"]
     assert with_prediction["sign_changes"] <= without["sign_changes"] / 3
+
+
+def test_a_lag_raised_by_a_slow_spell_comes_back_down_within_the_limits():
+    """A delivery estimate of 100 ms for the stream's first half second (a stalled link),
+    5 ms after: the lag grows at once, then comes down step by step, each step a join
+    that keeps the limits, to the lag the fast link needs."""
+    lags, steady = [], []
+    run = follow_circle("panda", 50, 0.0, False, seconds=6.0, lags=lags,
+                        estimate=lambda k: 0.1 if k < 25 else 0.005)
+    f = figures(*run[:4])
+    follow_circle("panda", 50, 0.0, False, seconds=6.0, lags=steady)
+    assert run[4] == 0
+    assert f["v"] <= 1.0005 and f["a"] <= 1.0005 and f["jerk"] <= 1.0005, f
+    assert f["overshoot"] <= 1e-4 and f["settled"] <= 1e-5, f
+    high = max(lag for _, lag in lags[:30])
+    assert high >= steady[-1][1] + 0.08          # the slow spell raised it
+    # and it came back down, to what it needs with twice the headroom (the hysteresis)
+    assert lags[-1][1] <= steady[-1][1] + 2 * LAG_HEADROOM
+    assert all(b <= a + 1e-12 for (_, a), (_, b) in zip(lags[30:], lags[31:], strict=False))

@@ -158,6 +158,7 @@ class TargetStream:
         self._offsets: deque = deque(maxlen=window)    # receipt clock - time [s]
         self.lag: float | None = None                  # [s] of the command behind it
         self.along: int | None = None    # [ns] since when the command runs along it
+        self.lag_since: int | None = None  # [ns] when the lag last changed
         self.origin = 0.0
         self._stamp = None     # the last target's own time [s from origin]
         self._period = None    # [s] of the regular clock
@@ -173,7 +174,7 @@ class TargetStream:
     def reset(self) -> None:
         for d in (self._times, self._positions, self._offsets):
             d.clear()
-        self.lag = self.along = self._stamp = self._period = None
+        self.lag = self.along = self.lag_since = self._stamp = self._period = None
 
     def add(self, time: float, q, received: float) -> None:
         """File the solution ``q`` of a target at ``time`` [s] (its stamp, or its
@@ -225,18 +226,19 @@ class TargetStream:
 
 
 def stream_motion(start: MotionState, curve: StreamCurve, begin: float, stop: float,
-                  limits: MotionLimits) -> tuple | None:
+                  limits: MotionLimits, min_join: float = MIN_JOIN) -> tuple | None:
     """The motion from ``start``, the commanded state at stream time ``begin``, onto the
     curve and along its knots to its state at ``stop`` (a stop point), then the shortest
     stop on its last position; times from 0 at ``begin``. It joins the curve at its
     first knot MIN_JOIN or more after ``begin`` where it can: by the quintic (a start on
     the curve: the curve's own segment), else Ruckig's profile arriving on time, else
-    at a later knot. The segments between knots are the curve's own quintics. (motion,
+    at a later knot; a lag that comes down joins no sooner than ``min_join`` [s], so the
+    catch-up is spread. The segments between knots are the curve's own quintics. (motion,
     when it is on the curve [s from ``begin``]), or None where the curve cannot be
     followed within the limits (or ``stop`` comes too soon)."""
-    if stop - begin < MIN_JOIN:
+    if stop - begin < min_join:
         return None
-    knots = [k for k, t in enumerate(curve.times) if begin + MIN_JOIN <= t < stop - KNOT_MERGE]
+    knots = [k for k, t in enumerate(curve.times) if begin + min_join <= t < stop - KNOT_MERGE]
     at_stop = curve.state(stop)
     try:
         rest = joint_motion(at_stop, curve.positions[-1], limits)
@@ -265,6 +267,14 @@ PREDICTION_MARGIN = 0.005
 # [s] the lag a stream starts with lies this far above what its first motion needs, so
 # that the jitter of the next ones does not make it grow (a growing lag is a time warp)
 LAG_HEADROOM = 0.01
+# [s] a lag above what the stream needs plus twice the headroom comes down by this step, at
+# most once per LAG_SHRINK_EVERY, each step a join that catches up along the curve: a
+# stall, or a slow link that has recovered, raises the lag for a while, not for the
+# rest of the stream
+LAG_SHRINK_STEP = 0.002
+LAG_SHRINK_EVERY = 100_000_000     # [ns]
+# [s] the joins that bring the lag down, longest first: the catch-up spread over them
+SHRINK_JOINS = (0.06, 0.04)
 # [s] a motion along the curve takes over one controller tick (500 Hz) after it is
 # planned: it repeats the running one there, so a late delivery changes nothing
 CURVE_TAKEOVER = 0.002
@@ -295,7 +305,8 @@ def plan_on_stream(stream: TargetStream, state_at: Callable[[int], MotionState],
     latest receipt, and reaches the controller ``delivery`` [s] after its receipt (the
     node's stamp-to-publish time and the link). The lag is what puts the stop point
     ``PREDICTION_MARGIN`` after that (the stream's first motion adds ``LAG_HEADROOM``);
-    it only grows within a stream. ``state_at(t)`` is the commanded
+    it grows at once, and comes down by LAG_SHRINK_STEP at most once per
+    LAG_SHRINK_EVERY while it lies above what is needed. ``state_at(t)`` is the commanded
     state at clock time t [ns]. A motion along the curve after one along it (same lag)
     takes over a controller tick after ``now``, or where that one began to run along it:
     the two are the same from there, so a late delivery changes nothing. One that joins
@@ -314,15 +325,31 @@ def plan_on_stream(stream: TargetStream, state_at: Callable[[int], MotionState],
     due = curve.times[-1] + stream.receipt_offset() + stream.period()
     need = due + delivery + PREDICTION_MARGIN - stop
     lag = need + LAG_HEADROOM if stream.lag is None else max(stream.lag, need)
-    # right after the running motion, when that one ran along the same curve; else late
-    # enough to reach the controller before it diverges from the running motion
     tick = now + int(round(CURVE_TAKEOVER * 1e9))
+    joined = now + int(round(max(CURVE_TAKEOVER, delivery) * 1e9))
+
+    def along_curve(lag, takeover, min_join=MIN_JOIN):
+        start = state_at(takeover)
+        found = stream_motion(start, curve, (takeover - origin) * 1e-9 - lag, stop, limits,
+                              min_join)
+        return start, found
+    found = None
+    if stream.lag is not None and lag == stream.lag and stream.lag_since is not None \
+            and now - stream.lag_since >= LAG_SHRINK_EVERY \
+            and need + 2 * LAG_HEADROOM < lag:
+        lower = max(need + LAG_HEADROOM, lag - LAG_SHRINK_STEP)
+        for min_join in SHRINK_JOINS:
+            start, found = along_curve(lower, joined, min_join)
+            if found is not None:
+                lag, takeover = lower, joined
+                break
+    if found is None:
+        # right after the running motion, when that one ran along the same curve; else
+        # late enough to reach the controller before it diverges from the running motion
+        repeats = stream.along is not None and lag == stream.lag
+        takeover = max(tick, stream.along) if repeats else joined
+        start, found = along_curve(lag, takeover)
     repeats = stream.along is not None and lag == stream.lag
-    takeover = max(tick, stream.along) if repeats \
-        else now + int(round(max(CURVE_TAKEOVER, delivery) * 1e9))
-    start = state_at(takeover)
-    begin = (takeover - origin) * 1e-9 - lag
-    found = stream_motion(start, curve, begin, stop, limits)
     along = found is not None
     if along:
         motion, on_curve = found
@@ -336,6 +363,8 @@ def plan_on_stream(stream: TargetStream, state_at: Callable[[int], MotionState],
                                    arrival, at_stop.acceleration)
         except TrajectoryError:
             return None
+    if lag != stream.lag:
+        stream.lag_since = now
     stream.lag = lag
     if not along:
         stream.along = None
