@@ -127,6 +127,20 @@ def burn(stop):
         pass
 
 
+def points_in(raw):
+    """The number of points of a serialized JointTrajectory (CDR, little endian): past
+    the header's stamp and frame_id and the joint names."""
+    def u32(offset):
+        offset += -(offset - 4) % 4          # aligned from the payload's start
+        return offset + 4, int.from_bytes(raw[offset:offset + 4], "little")
+    offset, length = u32(12)                 # encapsulation (4), stamp (8), frame_id
+    offset, names = u32(offset + length)
+    for _ in range(names):
+        offset, length = u32(offset)
+        offset += length
+    return u32(offset)[1]
+
+
 class Bench(BenchClient):
     def __init__(self, domain, robot):
         from rcl_interfaces.srv import GetParameters
@@ -136,13 +150,15 @@ class Bench(BenchClient):
         self.robot = robot
         self.param_cli = self.node.create_client(GetParameters, "residual_ik/get_parameters")
         self.messages = []             # (receipt [ns], points) of every joint_trajectory
+        # raw: this process only counts the messages and their points; deserializing
+        # every one in Python took CPU the node and the controller share on 2 cores
         self.node.create_subscription(JointTrajectory, "joint_trajectory",
-                                      self._on_trajectory, 100)
+                                      self._on_trajectory, 100, raw=True)
         self.start()
 
-    def _on_trajectory(self, msg):
+    def _on_trajectory(self, raw):
         with self.lock:
-            self.messages.append((self.now(), len(msg.points)))
+            self.messages.append((self.now(), points_in(raw)))
 
     def now(self):
         return self.node.get_clock().now().nanoseconds
