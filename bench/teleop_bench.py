@@ -53,6 +53,7 @@ Results: bench/results/teleop_bench-<time>.json, .md and .png (gitignored).
 """
 import argparse
 import json
+import math
 import multiprocessing
 import os
 import sys
@@ -149,12 +150,42 @@ class Bench(BenchClient):
         self.domain = domain
         self.robot = robot
         self.param_cli = self.node.create_client(GetParameters, "residual_ik/get_parameters")
+        from diagnostic_msgs.msg import DiagnosticArray
         self.messages = []             # (receipt [ns], points) of every joint_trajectory
+        self.notes = {}                # the node's latest teleop notes on /diagnostics
+        self.joint_states_at = None    # when /diagnostics last said they are fresh [ns]
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
+                                      10)
+        pose_stamped(np.eye(4), "")    # its first call imports the conversions (0.4 s)
         # raw: this process only counts the messages and their points; deserializing
         # every one in Python took CPU the node and the controller share on 2 cores
         self.node.create_subscription(JointTrajectory, "joint_trajectory",
                                       self._on_trajectory, 100, raw=True)
         self.start()
+
+    def _on_diagnostics(self, msg):
+        keys = ("prediction lag [ms]", "stamp to publish median / p95 / max",
+                "joint_states stamp to receipt median / p95 / max")
+        for status in msg.status:
+            found = {kv.key: kv.value for kv in status.values if kv.key in keys}
+            if found:
+                with self.lock:
+                    self.notes.update(found)
+            if status.name.endswith(": joint states"):
+                values = {kv.key: kv.value for kv in status.values}
+                try:
+                    fresh = not values.get("missing joints") \
+                        and float(values.get("age [s]", "nan")) < 0.5
+                except ValueError:
+                    fresh = False
+                with self.lock:
+                    self.joint_states_at = self.now() if fresh else None
+
+    def node_has_joint_states(self, since):
+        """The node's /diagnostics, received after ``since`` [ns], report every joint's
+        state, fresh."""
+        with self.lock:
+            return self.joint_states_at is not None and self.joint_states_at > since
 
     def _on_trajectory(self, raw):
         with self.lock:
@@ -164,9 +195,13 @@ class Bench(BenchClient):
         return self.node.get_clock().now().nanoseconds
 
     def publish(self, T):
-        """Publish target ``T`` stamped now; (stamp [ns], position)."""
+        """Publish target ``T`` stamped now; (stamp [ns], position). The message is built
+        before it is stamped: the first build imports the conversions (0.4 s), which
+        the first target's stamp must not include."""
+        msg = pose_stamped(T, "")
         stamp = self.node.get_clock().now()
-        self.target_pub.publish(pose_stamped(T, "", stamp.to_msg()))
+        msg.header.stamp = stamp.to_msg()
+        self.target_pub.publish(msg)
         return stamp.nanoseconds, T[:3, 3].copy()
 
     def messages_between(self, t0, t1):
@@ -248,13 +283,15 @@ class Controller:
         self._conn.send((question, arg))
         return self._conn.recv()
 
-    def wait_connected(self, timeout=30.0):
-        """Wait until the IK node and this controller have discovered each other, then a
-        second more (joint_states reach the node); False if they did not within
-        ``timeout`` [s]."""
+    def wait_connected(self, bench, timeout=30.0):
+        """Wait until the IK node and this controller have discovered each other and the
+        node's /diagnostics (1 Hz) say it has this controller's joint_states; False if
+        not within ``timeout`` [s]. (A controller seen connected could still leave the
+        node without joint_states for over a second: its first targets were refused.)"""
+        since = bench.now()
         ok = wait_for(lambda: self._ask("connected"), timeout, 0.05)
-        time.sleep(1.0)
-        return ok
+        return wait_for(lambda: bench.node_has_joint_states(since + 200_000_000),
+                        timeout, 0.05) and ok
 
     def latest(self):
         """The last commanded (time, position, velocity, acceleration), or None."""
@@ -297,14 +334,21 @@ def _at_rest(history, waiting, since_s):
 # -- phases --------------------------------------------------------------------------------
 
 def paced(rate, count, send):
-    """Call ``send(k)`` for k < count at ``rate``; their results."""
+    """Call ``send(k)`` for k < count at ``rate``; their results. Periods this process
+    missed (a stall) are skipped, as a device sampling its pose on a timer skips them:
+    a burst of targets stamped together is not what teleop sends."""
     out = []
     t0 = time.monotonic()
-    for k in range(count):
+    k = 0
+    while k < count:
         wait = t0 + k / rate - time.monotonic()
+        if wait < -1.0 / rate:             # on to the next period's slot
+            k = min(count - 1, math.ceil((time.monotonic() - t0) * rate))
+            wait = t0 + k / rate - time.monotonic()
         if wait > 0:
             time.sleep(wait)
         out.append(send(k))
+        k += 1
     return out
 
 
@@ -344,7 +388,7 @@ def phase_far(bench, robot, config, from_desired, delay_ms, seed, args):
     ctl = Controller(bench, config, paper.THETA_0, from_desired, delay_ms, seed, 20.0,
                      args.delay_from)
     try:
-        ctl.wait_connected()          # joint_states at theta(0) reach the node
+        ctl.wait_connected(bench)          # joint_states at theta(0) reach the node
         T = robot.fk(paper.THETA_1)
         t_sent, _ = bench.publish(T)
         moved = wait_for(ctl.moved, 2.0, 0.02)
@@ -461,11 +505,14 @@ def run_case(bench, robot, config, rate, from_desired, delay_ms, args, seed, kee
     total = args.seconds + args.held + args.stop + 10
     ctl = Controller(bench, config, q0, from_desired, delay_ms, seed, total, args.delay_from)
     try:
-        ctl.wait_connected()   # joint_states reach the node; its last motion has ended
+        ctl.wait_connected(bench)   # joint_states reach the node; its last motion has ended
         circle_sent = phase_circle(bench, T0, rate, args.seconds)
-        T_held = circle(T0, (len(circle_sent) - 1) / rate)
+        time.sleep(1.1)                # the node's /diagnostics of the circle (1 Hz)
+        with bench.lock:
+            notes = dict(bench.notes)
+        k0 = int(args.seconds * rate) - 1      # the circle's last target (paced sends it)
+        T_held = circle(T0, k0 / rate)
         reached, held_messages, _ = phase_held(bench, robot, ctl, T_held, args.held)
-        k0 = len(circle_sent) - 1
         stop_sent = paced(rate, int(args.stop * rate),
                           lambda k: bench.publish(circle(T0, (k0 + k + 1) / rate)))
         wait_for(ctl.at_rest, 5.0, 0.05)
@@ -490,6 +537,7 @@ def run_case(bench, robot, config, rate, from_desired, delay_ms, args, seed, kee
         "rejected": rejected, "received": received,
         "stamp_to_controller_ms": percentiles(delays),
         "stamp_to_receipt_ms": percentiles(receipts),
+        "node_notes": notes,
         "points_per_message": percentiles([m[1] for m in messages]),
         "messages": len(messages),
         "held": {"reached": reached is not None,
@@ -561,7 +609,7 @@ def run_robot(name, args, domain):
                     progress("  " + run_summary(run))
         if args.calls:
             ctl = Controller(bench, config, home(robot), False, 0, 0, 1.0)
-            ctl.wait_connected()
+            ctl.wait_connected(bench)
             progress(f"{robot.name}: {args.calls} service calls beside get_parameters")
             out["service"] = service_round_trips(bench, robot, args.calls,
                                                  np.random.default_rng(args.seed))
@@ -692,9 +740,10 @@ def markdown(report):
     lines += ["", "## Per run: delivery, messages, stop, far target", "",
               "| robot | rate | bridge | delay ms | stamp→receipt median / p99 / max ms "
               "| stamp→controller median / p99 / max ms | messages | points/msg median (max) "
-              "| settled after the stop mm "
+              "| settled after the stop mm | node after the circle: prediction lag ms; "
+              "stamp→publish and joint_states link median / p95 / max "
               "| far: position / orientation error, max v / a / jerk × limit, motion s |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in report["robots"]:
         for run in r["runs"]:
             d, pts, far = run["stamp_to_controller_ms"], run["points_per_message"], \
@@ -710,7 +759,7 @@ def markdown(report):
                 f"{fmt(rc.get('max'), 1)} | {fmt(d.get('median'), 1)} / {fmt(d.get('p99'), 1)} / "
                 f"{fmt(d.get('max'), 1)} | {run['messages']} | {fmt(pts.get('median'), 0)} "
                 f"({fmt(pts.get('max'), 0)}) | {run['stop']['settled_error_mm']:.2f} | "
-                f"{far_text} |")
+                f"{node_notes(run)} | {far_text} |")
     services = [r for r in report["robots"] if "service" in r]
     if services:
         lines += ["", "| robot | SolveIK with trajectory median / p99 ms "
@@ -721,6 +770,15 @@ def markdown(report):
             lines.append(f"| {r['robot']} | {s['median']:.2f} / {s['p99']:.2f} "
                          f"| {b['median']:.2f} / {b['p99']:.2f} | {s['p99'] - b['p99']:+.2f} |")
     return "\n".join(lines) + "\n"
+
+
+def node_notes(run):
+    notes = run.get("node_notes") or {}
+    if not notes:
+        return "—"
+    return "; ".join(notes.get(k, "n/a") for k in (
+        "prediction lag [ms]", "stamp to publish median / p95 / max",
+        "joint_states stamp to receipt median / p95 / max"))
 
 
 def summary(key, verdicts):
