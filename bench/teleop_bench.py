@@ -91,6 +91,7 @@ from ros2_residual_ik.oracle import pose_errors  # noqa: E402
 local_dds()
 
 TICK_NS = 2_000_000            # the controller's period at 500 Hz
+LINK_WINDOW_S = 2.2            # a run waits this long for the node's joint_states delays
 HELD_RATE = 30.0               # a held device republishes its pose this often [Hz]
 REACHED_M = 1e-3               # the held target counts as reached within this [m]
 FAR_TOLERANCE = 1e-4           # far target reached: position [m] and orientation [rad]
@@ -285,13 +286,18 @@ class Controller:
 
     def wait_connected(self, bench, timeout=30.0):
         """Wait until the IK node and this controller have discovered each other and the
-        node's /diagnostics (1 Hz) say it has this controller's joint_states; False if
-        not within ``timeout`` [s]. (A controller seen connected could still leave the
-        node without joint_states for over a second: its first targets were refused.)"""
+        node's /diagnostics (1 Hz) say it has this controller's joint_states, then
+        LINK_WINDOW_S; False if not within ``timeout`` [s]. (A controller seen connected
+        could still leave the node without joint_states for over a second: its first
+        targets were refused.)"""
         since = bench.now()
         ok = wait_for(lambda: self._ask("connected"), timeout, 0.05)
-        return wait_for(lambda: bench.node_has_joint_states(since + 200_000_000),
-                        timeout, 0.05) and ok
+        ok = wait_for(lambda: bench.node_has_joint_states(since + 200_000_000),
+                      timeout, 0.05) and ok
+        # the node's joint_states link window (2 s at 100 Hz) then holds only this
+        # controller's delays, not the previous run's link
+        time.sleep(LINK_WINDOW_S)
+        return ok
 
     def latest(self):
         """The last commanded (time, position, velocity, acceleration), or None."""
