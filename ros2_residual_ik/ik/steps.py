@@ -173,6 +173,37 @@ def j_d(J, d):
 
 
 @njit(cache=True)
+def jt_r_into(J, r, g):
+    """g <- J^T r, into the caller's array (the iteration allocates nothing per step)."""
+    for j in range(J.shape[1]):
+        acc = 0.0
+        for i in range(J.shape[0]):
+            acc += J[i, j] * r[i]
+        g[j] = acc
+
+
+@njit(cache=True)
+def jg_norm2(J, g):
+    """|J g|^2 without a temporary."""
+    acc = 0.0
+    for i in range(J.shape[0]):
+        e = 0.0
+        for j in range(J.shape[1]):
+            e += J[i, j] * g[j]
+        acc += e * e
+    return acc
+
+
+@njit(cache=True)
+def norm2(a):
+    """a . a"""
+    acc = 0.0
+    for i in range(a.shape[0]):
+        acc += a[i] * a[i]
+    return acc
+
+
+@njit(cache=True)
 def cholesky_solve(A, b):
     """Solve A x = b for symmetric positive definite A; ok is False when A is not."""
     m = A.shape[0]
@@ -290,6 +321,101 @@ def bounded_correction(J, r, rows, q, lower, upper, limited):
 
 
 @njit(cache=True)
+def _factor_gram(A, L):
+    """Cholesky of the Gram matrix A into L (the pivot floor of ``cholesky_solve``); when
+    A is singular, of A + lambda I as ``_damped`` (A's diagonal is changed in place)."""
+    m = A.shape[0]
+    scale = 0.0
+    for i in range(m):
+        scale = max(scale, abs(A[i, i]))
+    if cholesky_into(A, L, 1e-13 * scale, 0.0):
+        return True
+    damp = 0.0
+    for i in range(m):
+        damp = max(damp, A[i, i])
+    scale = 0.0
+    for i in range(m):
+        A[i, i] += 1e-9 * damp + 1e-300
+        scale = max(scale, abs(A[i, i]))
+    return cholesky_into(A, L, 1e-13 * scale, 0.0)
+
+
+@njit(cache=True)
+def newton_correction_into(J, r, rows, A, L, y, d):
+    """``newton_correction`` (eqs. 15-17) into ``d``, with the caller's scratch: A and L
+    k x k and y of k, k = min(m, n). Only the SVD fallback of a rank-deficient J
+    allocates."""
+    m = rows.shape[0]
+    n = J.shape[1]
+    if n >= m:
+        for a in range(m):
+            for b in range(a + 1):
+                acc = 0.0
+                for j in range(n):
+                    acc += J[rows[a], j] * J[rows[b], j]
+                A[a, b] = acc
+                A[b, a] = acc
+        if _factor_gram(A, L):
+            for a in range(m):
+                y[a] = r[rows[a]]
+            cholesky_solve_in_place(L, y)
+            for j in range(n):
+                acc = 0.0
+                for a in range(m):
+                    acc += J[rows[a], j] * y[a]
+                d[j] = acc
+            return
+    else:
+        for a in range(n):
+            for b in range(a + 1):
+                acc = 0.0
+                for i in range(m):
+                    acc += J[rows[i], a] * J[rows[i], b]
+                A[a, b] = acc
+                A[b, a] = acc
+        if _factor_gram(A, L):
+            for a in range(n):
+                acc = 0.0
+                for i in range(m):
+                    acc += J[rows[i], a] * r[rows[i]]
+                d[a] = acc
+            cholesky_solve_in_place(L, d)
+            return
+    d[:] = newton_correction(J, r, rows)
+
+
+@njit(cache=True)
+def bounded_correction_into(J, r, rows, q, lower, upper, limited, held, Jh, A, L, y, d):
+    """``bounded_correction`` into ``d`` with the caller's scratch (``held``: n booleans,
+    ``Jh``: a 6 x n Jacobian). Returns whether a joint was held, i.e. whether the
+    correction used ``Jh`` (J with the held columns zeroed) rather than J."""
+    newton_correction_into(J, r, rows, A, L, y, d)
+    n = q.shape[0]
+    used = False
+    for i in range(n):
+        held[i] = False
+    for _ in range(n):
+        changed = False
+        for i in range(n):
+            if limited[i] and not held[i] and (
+                    (d[i] > 0.0 and q[i] >= upper[i] - 1e-12)
+                    or (d[i] < 0.0 and q[i] <= lower[i] + 1e-12)):
+                held[i] = True
+                changed = True
+        if not changed:
+            break
+        if not used:
+            Jh[:, :] = J
+            used = True
+        for i in range(n):
+            if held[i]:
+                for a in range(J.shape[0]):
+                    Jh[a, i] = 0.0
+        newton_correction_into(Jh, r, rows, A, L, y, d)
+    return used
+
+
+@njit(cache=True)
 def limit_fraction(q, d, lower, upper, limited):
     """Largest t in [0, 1] with q + t d inside the limits (eq. 23)."""
     t = 1.0
@@ -349,11 +475,42 @@ def dogleg(d_nr, g, Jg_norm2, delta):
 
 
 @njit(cache=True)
+def dogleg_into(d_nr, g, Jg_norm2, delta, d):
+    """``dogleg`` (Step 5, eqs. 35-39) into ``d``, without temporaries; returns the step
+    type."""
+    n = d.shape[0]
+    if np.sqrt(norm2(d_nr)) <= delta:
+        d[:] = d_nr
+        return STEP_NEWTON
+    g2 = norm2(g)
+    mu = g2 / Jg_norm2 if Jg_norm2 > 0.0 else 0.0
+    if mu * np.sqrt(g2) >= delta or mu == 0.0:
+        f = delta / np.sqrt(g2)
+        for i in range(n):
+            d[i] = g[i] * f
+        return STEP_GRADIENT
+    # c = mu g (the Cauchy point), e = d_nr - c; |c + gamma e| = delta, gamma in (0, 1)
+    a2 = 0.0
+    ce = 0.0
+    for i in range(n):
+        c = mu * g[i]
+        e = d_nr[i] - c
+        a2 += e * e
+        ce += c * e
+    b2 = 2.0 * ce
+    c2 = mu * mu * g2 - delta * delta
+    gamma = (-b2 + np.sqrt(max(0.0, b2 * b2 - 4 * a2 * c2))) / (2 * a2)
+    for i in range(n):
+        c = mu * g[i]
+        d[i] = c + gamma * (d_nr[i] - c)
+    return STEP_DOGLEG
+
+
+@njit(cache=True)
 def initial_radius(J, g, params):
     """Delta(0) = max(DSTEP, min(DMAX, mu |g|)) with mu = |g| / |J g|^2 (Step 5)."""
-    g2 = np.sum(g * g)
-    Jg = j_d(J, g)
-    Jg2 = np.sum(Jg * Jg)
+    g2 = norm2(g)
+    Jg2 = jg_norm2(J, g)
     mu_g = g2 / Jg2 if Jg2 > 0 else params[P_DMAX]
     return max(params[P_DSTEP], min(params[P_DMAX], mu_g))
 
@@ -372,7 +529,7 @@ def model_residual2(J, r, qn, q):
 
 @njit(cache=True)
 def trust_region_step(chain, q, d_nr, r, J, G, delta, Rt, pt, w, kind, lower, upper,
-                      limited, limit_rule, params, qn, rn, Jn, want_jn):
+                      limited, limit_rule, params, qn, rn, Jn, want_jn, g, d):
     """Steps 3-6 for one iteration. Returns (accepted, G_new, angle, perr, delta, step type).
 
     A step that would leave the limits (eq. 23) is shortened to end on them (SHRINK) or
@@ -380,15 +537,16 @@ def trust_region_step(chain, q, d_nr, r, J, G, delta, Rt, pt, w, kind, lower, up
     step fails to lower G (eq. 28). On success it doubles, up to DMAX, when the step
     was held by the radius and the linear model predicted the decrease well (the update of
     Dennis & Schnabel, the paper's ref. [22]).
+
+    ``g`` is J^T r (eq. 33 without the factor 2: the descent direction, -grad G / 2) and
+    ``d`` the caller's scratch for the step: an iteration allocates nothing.
     """
     dstep = params[P_DSTEP]
     dmax = params[P_DMAX]
     beta = params[P_BETA]
-    g = jt_r(J, r)  # eq. 33 without the factor 2: the descent direction (-grad G / 2)
-    Jg = j_d(J, g)
-    Jg2 = np.sum(Jg * Jg)
+    Jg2 = jg_norm2(J, g)
     while True:
-        d, kind_of_step = dogleg(d_nr, g, Jg2, delta)     # a new array
+        kind_of_step = dogleg_into(d_nr, g, Jg2, delta, d)
         if limit_rule == SHRINK:
             # eq. 23: shorten the step so that every joint stays within its limits
             t = limit_fraction(q, d, lower, upper, limited)
@@ -398,7 +556,7 @@ def trust_region_step(chain, q, d_nr, r, J, G, delta, Rt, pt, w, kind, lower, up
         apply_step(q, d, lower, upper, limited, CLAMP, qn)
         Gn, angle, perr = evaluate(chain, qn, Rt, pt, w, kind, rn, Jn, want_jn)
         if Gn < G:
-            dlen = np.sqrt(np.sum(d * d))
+            dlen = np.sqrt(norm2(d))
             pred = G - model_residual2(J, r, qn, q)
             if kind_of_step != STEP_NEWTON and pred > 0 and G - Gn >= 0.75 * pred \
                     and dlen >= 0.99 * delta:
@@ -570,6 +728,19 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
     Jz = np.empty((6, n))
     steps = np.zeros((max(n - 1, 1), n))
     n_steps = 0
+    # the Case 1 iteration's scratch, so that a step allocates nothing: J^T r (of J, and
+    # of J with held joints' columns zeroed), the correction, the trial step, the Gram
+    # matrix of eqs. 15-17 and its factor
+    g = np.empty(n)
+    g_held = np.empty(n)
+    d_nr = np.empty(n)
+    d_step = np.empty(n)
+    k_gram = min(rows.shape[0], n)
+    A_gram = np.empty((k_gram, k_gram))
+    L_gram = np.empty((k_gram, k_gram))
+    y_gram = np.empty(k_gram)
+    held = np.empty(n, dtype=np.bool_)
+    J_held = np.empty((6, n))
     # with the analytic Jacobian, every trial point gets its Jacobian along with its FK
     trial_jacobian = jacobian == ANALYTIC
     G, angle, perr = fresh_jacobian(chain, q, Rt, pt, w, kind, r, J, jacobian, params)
@@ -614,8 +785,8 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
             else:
                 if k % window == 0:
                     G_window = G
-                g = jt_r(J, r)
-                g_norm = 2.0 * np.sqrt(np.sum(g * g))  # |g| of eq. 33
+                jt_r_into(J, r, g)
+                g_norm = 2.0 * np.sqrt(norm2(g))  # |g| of eq. 33
                 failed = local_minimum(G, g_norm, xi)
             if not failed:
                 if step_rule == LEVENBERG_MARQUARDT:
@@ -628,18 +799,27 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
                         delta = initial_radius(J, g, params)
                     ok = False
                     Ja = J
+                    ga = g
                     if case2 == CASE2 or (case2 == CASE1_THEN_POLISH and have_best):
                         # the self-motion within the trust radius (partitioned_correction)
                         radius = delta if step_rule == TRUST_REGION else box
-                        ok, d_nr = partitioned_correction(J, r, rows, q, q_ref, lower, upper,
-                                                          limited, radius, zw, mid, vmax,
-                                                          amax, chain)
+                        ok, d_p = partitioned_correction(J, r, rows, q, q_ref, lower, upper,
+                                                         limited, radius, zw, mid, vmax,
+                                                         amax, chain)
+                        if ok:
+                            d_nr[:] = d_p
                     if not ok:
-                        d_nr, Ja = bounded_correction(J, r, rows, q, lower, upper, limited)
+                        if bounded_correction_into(J, r, rows, q, lower, upper, limited,
+                                                   held, J_held, A_gram, L_gram, y_gram,
+                                                   d_nr):
+                            Ja = J_held
+                            jt_r_into(Ja, r, g_held)
+                            ga = g_held
                     if step_rule == TRUST_REGION:
                         ok, Gn, angn, pn, delta, step_type = trust_region_step(
                             chain, q, d_nr, r, Ja, G, delta, Rt, pt, w, kind, lower, upper,
-                            limited, limit_rule, params, qn, rn, Jn, trial_jacobian)
+                            limited, limit_rule, params, qn, rn, Jn, trial_jacobian, ga,
+                            d_step)
                     else:
                         ok, Gn, angn, pn, step_type = line_search_step(
                             chain, q, d_nr, G, Rt, pt, w, kind, lower, upper, limited,
@@ -675,14 +855,15 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
                 elif trial_jacobian:
                     # the accepted trial point's analytic Jacobian was computed with it
                     G, angle, perr = Gn, angn, pn
-                    J[:, :] = Jn
+                    J, Jn = Jn, J
                 else:
                     G, angle, perr = fresh_jacobian(chain, qn, Rt, pt, w, kind, rn, J,
                                                     jacobian, params)
                     fresh = True
                     n_steps = 0
-                q[:] = qn
-                r[:] = rn
+                # q^(k+1) and its residual: the trial point's buffers swap in
+                q, qn = qn, q
+                r, rn = rn, r
                 k += 1
         if polish_now:
             # a self-motion step from the best converged point: the Case 2 correction
