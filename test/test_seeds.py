@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ros2_residual_ik import Solver
-from ros2_residual_ik.ik.seeds import NEAREST, SeedTable, nearest, seed_table
+from ros2_residual_ik.ik.seeds import NEAREST, SPREAD, SeedTable, nearest, seed_table
 
 from conftest import assert_solution
 
@@ -15,10 +15,22 @@ def panda(robots):
     return robots["panda"]
 
 
-def brute_force(table, T, count):
-    d = np.sum((table.positions - T[:3, 3]) ** 2, axis=1) \
-        + table.weight * np.sum((table.rotations - T[:3, :3].reshape(-1)) ** 2, axis=1)
-    return np.argsort(d, kind="stable")[:count], np.sort(d)[0]
+def brute_force(table, T, count, wide=False):
+    """The ``count`` nearest samples of the table's middle part (rows of ``table.q``) or,
+    with ``wide``, of its whole-range part (rows of ``table.all_q``)."""
+    part = slice(table.split, None) if wide else slice(0, table.split)
+    d = np.sum((table.all_positions[part] - T[:3, 3]) ** 2, axis=1) \
+        + table.weight * np.sum((table.all_rotations[part] - T[:3, :3].reshape(-1)) ** 2,
+                                axis=1)
+    offset = table.split if wide else 0
+    return offset + np.argsort(d, kind="stable")[:count], np.sort(d)[0]
+
+
+def restart_rows(table, T):
+    """The restarts' rows of ``table.all_q``: the middle part's and the whole range's
+    nearest samples in turn."""
+    middle, wide = brute_force(table, T, NEAREST)[0], brute_force(table, T, NEAREST, True)[0]
+    return [int(k) for pair in zip(middle, wide, strict=True) for k in pair]
 
 
 def test_nearest_samples_match_a_brute_force_search(panda):
@@ -37,12 +49,20 @@ def test_nearest_samples_match_a_brute_force_search(panda):
 def test_the_table_is_reproducible_within_the_limits_and_its_poses_are_fk(robots):
     robot = robots["ur5"]
     a, b = SeedTable(robot, size=300), SeedTable(robot, size=300)
-    np.testing.assert_array_equal(a.q, b.q)
-    assert all(robot.within_limits(q) for q in a.q)
-    for k in (0, 17, 299):
-        T = robot.fk(a.q[k])
-        np.testing.assert_allclose(a.positions[k], T[:3, 3], atol=1e-12)
-        np.testing.assert_allclose(a.rotations[k], T[:3, :3].reshape(-1), atol=1e-12)
+    np.testing.assert_array_equal(a.all_q, b.all_q)
+    assert a.split == 300 and a.all_q.shape == (600, robot.n)
+    assert all(robot.within_limits(q) for q in a.all_q)
+    for k in (0, 17, 299, 300, 599):
+        T = robot.fk(a.all_q[k])
+        np.testing.assert_allclose(a.all_positions[k], T[:3, 3], atol=1e-12)
+        np.testing.assert_allclose(a.all_rotations[k], T[:3, :3].reshape(-1), atol=1e-12)
+    np.testing.assert_array_equal(a.q, a.all_q[:300])
+    # the middle part keeps to the middle SPREAD of each range; the whole range goes beyond
+    lo = np.where(robot.limited, robot.lower, -np.pi)
+    hi = np.where(robot.limited, robot.upper, np.pi)
+    edge = np.minimum(a.all_q - lo, hi - a.all_q) / (hi - lo)
+    assert np.all(edge[:300] >= 0.5 * (1 - SPREAD) - 1e-12)
+    assert np.any(edge[300:] < 0.5 * (1 - SPREAD))
     assert seed_table(robot) is seed_table(robot)  # built once per robot
 
 
@@ -78,12 +98,14 @@ def test_restarts_start_from_the_nearest_samples_then_random(panda):
         T = panda.fk(panda.random_q(rng))
         Rt, pt = np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])
         starts = _Starts(panda, table, Rt, pt, random_seed=3)
-        order = brute_force(table, T, NEAREST)[0]
+        order = restart_rows(table, T)
+        assert order[0::2] == list(brute_force(table, T, NEAREST)[0])
+        assert all(k >= table.split for k in order[1::2])
         for k in order:
-            np.testing.assert_array_equal(starts.next(), table.q[k])
+            np.testing.assert_array_equal(starts.next(), table.all_q[k])
         after = starts.next()   # uniform from the random stream
         assert panda.within_limits(after) and not any(
-            np.array_equal(after, q) for q in table.q[order])
+            np.array_equal(after, q) for q in table.all_q[order])
     # without a table: uniform starts only, the same sequence for the same random_seed
     a, b = _Starts(panda, None, Rt, pt, random_seed=3), _Starts(panda, None, Rt, pt, 3)
     first = [a.next(), a.next()]
@@ -102,14 +124,14 @@ def test_without_a_seed_a_far_mid_limits_goes_after_the_nearest_sample(panda):
         Rt, pt = np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])
         starts = _Starts(panda, table, Rt, pt, random_seed=0)
         first = table.start_without_seed(Rt, pt, starts)
-        order = brute_force(table, T, NEAREST)[0]
+        order = restart_rows(table, T)
         if np.array_equal(first, panda.mid):
-            np.testing.assert_array_equal(starts.next(), table.q[order[0]])
+            np.testing.assert_array_equal(starts.next(), table.all_q[order[0]])
         else:
             swaps += 1
-            np.testing.assert_array_equal(first, table.q[order[0]])
+            np.testing.assert_array_equal(first, table.all_q[order[0]])
             np.testing.assert_array_equal(starts.next(), panda.mid)
-            np.testing.assert_array_equal(starts.next(), table.q[order[1]])
+            np.testing.assert_array_equal(starts.next(), table.all_q[order[1]])
     # random targets are rarely near mid-limits' tip
     assert swaps >= 40
     q = panda.mid + 0.01

@@ -297,7 +297,8 @@ SEED_SPREAD = 1.0
 class _Starts:
     """Speed mode's restart starts, in order (README, "Speed from any seed"): ``first``
     (mid-limits, when a table sample went before it), the seed table's samples whose tips
-    are nearest the target, then joint vectors uniform within the limits. Distance and
+    are nearest the target (``SeedTable.restart_order``: the middle part's and the whole
+    range's in turn), then joint vectors uniform within the limits. Distance and
     objective modes draw their "uniform" starts from here too, so they try every start
     speed mode would, in the same order."""
 
@@ -322,9 +323,9 @@ class _Starts:
             return self.queue.pop(0)
         if self.table is not None:
             if self.nearest is None:
-                self.nearest = list(self.table.nearest(self.Rt, self.pt))
+                self.nearest = self.table.restart_order(self.Rt, self.pt)
             if self.nearest:
-                return self.table.q[self.nearest.pop(0)].copy()
+                return self.table.all_q[self.nearest.pop(0)].copy()
         if not self._seeded and self.random_seed is not None:
             speed_mode.seed_uniform(self.random_seed)
         self._seeded = True     # the compiled speed-mode solve draws the same sequence
@@ -419,8 +420,10 @@ class Solver:
         if s.mode != "speed" or p.partitioned or p.tolerances is not None or s.history:
             return None
         t = self._table
+        split = 0
         if t is not None:
-            table = (t.q, t.positions, t.rotations)
+            table = (t.all_q, t.all_positions, t.all_rotations)
+            split = t.split
             weight, swap, mid_p, mid_R = t.weight, t.swap_factor, t.mid_position, \
                 t.mid_rotation
         else:
@@ -432,7 +435,7 @@ class Solver:
             p.params, p.zw, robot.mid, robot.max_velocity, robot.max_acceleration, weight,
             swap, mid_p, mid_R, robot._draw_low, robot._draw_span,
             s.max_restarts if s.restarts else 0,
-            -1 if s.random_seed is None else int(s.random_seed))
+            -1 if s.random_seed is None else int(s.random_seed), split)
         origins, tip, axes, types, _ = p.chain
         return (fixed_f, fixed_i, robot.limited, origins, tip, axes, types) + table
 

@@ -7,11 +7,11 @@ restart loop cost more than an iteration of Section IV-D each time (12 us of a 1
 near-seed solve). ``solve`` runs all of them compiled: the target check, the seed clip,
 the start (the seed; without one, mid-limits or the seed table's nearest sample), the
 attempts (``steps.solve_attempt``, Case 1) and the restarts (the table's samples nearest
-the target, then uniform joint vectors) until one converges, the restarts run out or the
-deadline passes, without holding the GIL. ``solver.Solver`` takes this path in speed mode
-without Case 2, per-axis tolerances or history; every other solve runs its Python loop,
-which draws its uniform starts from the same generator (``seed_uniform``,
-``draw_uniform``).
+the target, its two parts in turn, then uniform joint vectors) until one converges, the
+restarts run out or the deadline passes, without holding the GIL. ``solver.Solver`` takes
+this path in speed mode without Case 2, per-axis tolerances or history; every other solve
+runs its Python loop, which draws its uniform starts from the same generator
+(``seed_uniform``, ``draw_uniform``).
 """
 import numpy as np
 from numba import njit
@@ -19,7 +19,7 @@ from numba import njit
 from ..model.kinematics import workspace, wrap_continuous
 from . import steps
 from .clock import monotonic
-from .seeds import NEAREST, nearest, nearest_goes_first
+from .seeds import NEAREST, nearest_goes_first, restart_index
 
 # what ``solve`` reports besides a finished solve: the Python checks then raise the
 # named error with its message
@@ -83,14 +83,14 @@ def draw_uniform(low, span):
 
 def pack(seed_tol, w, rows, kind, lower, upper, jacobian, step_rule, limit_rule, max_iter,
          refresh, params, zw, mid, vmax, amax, table_weight, swap_factor, mid_p, mid_R,
-         draw_low, draw_span, max_restarts, random_seed):
+         draw_low, draw_span, max_restarts, random_seed, split):
     """The fixed numbers of ``solve`` in one float and one integer array: a compiled call
     pays ~60 ns per argument, and these were 28 of them (``unpack`` reads them back)."""
     f = np.concatenate([[seed_tol, table_weight, swap_factor], mid_p, np.ravel(mid_R), w,
                         params, zw, mid, vmax, amax, lower, upper, draw_low, draw_span])
     i = np.concatenate([[kind, jacobian, step_rule, limit_rule, max_iter, refresh,
                          max_restarts, random_seed, params.shape[0], zw.shape[0],
-                         rows.shape[0]], rows]).astype(np.int64)
+                         rows.shape[0], split], rows]).astype(np.int64)
     return np.ascontiguousarray(f, dtype=np.float64), np.ascontiguousarray(i)
 
 
@@ -111,7 +111,7 @@ def unpack(f, i, n):
     k += 2 * n
     draw_low, draw_span = f[k:k + n], f[k + n:k + 2 * n]
     return (f[0], f[1], f[2], f[3:6], f[6:15].reshape((3, 3)), w, params, zw, mid, vmax,
-            amax, lower, upper, draw_low, draw_span, i[11:11 + m])
+            amax, lower, upper, draw_low, draw_span, i[12:12 + m])
 
 
 @njit(cache=True, nogil=True)
@@ -121,7 +121,8 @@ def solve(T, q, seed_given, deadline, fixed_f, fixed_i, limited, origins, tip, a
     is clipped in place; else mid-limits), until ``deadline``. ``fixed_f``/``fixed_i``:
     the solver's fixed numbers (``pack``); the chain (origins, tip, axes, types) and
     ``limited`` as in Robot; the seed table's samples and their tip poses (0 rows: only
-    uniform restarts). In ``fixed_i``, max_restarts -1 restarts until the deadline and
+    uniform restarts; the rows from ``split`` on are the whole range's part,
+    ``seeds.SeedTable``). In ``fixed_i``, max_restarts -1 restarts until the deadline and
     random_seed -1 leaves the generator as it is.
 
     Returns (code, detail, q, outcome, iterations, restarts, G, angle, perr): ``code`` OK,
@@ -138,6 +139,7 @@ def solve(T, q, seed_given, deadline, fixed_f, fixed_i, limited, origins, tip, a
     kind, jacobian, step_rule, limit_rule = fixed_i[0], fixed_i[1], fixed_i[2], fixed_i[3]
     max_iter, refresh, max_restarts, random_seed = fixed_i[4], fixed_i[5], fixed_i[6], \
         fixed_i[7]
+    split = fixed_i[11]
     # the solve runs without the GIL (a node's other threads go on meanwhile, and its
     # workers solve in parallel), so it has its own FK scratch
     chain = (origins, tip, axes, types, workspace(n))
@@ -151,16 +153,18 @@ def solve(T, q, seed_given, deadline, fixed_f, fixed_i, limited, origins, tip, a
     no_hist_G = np.empty(0)
     no_hist_S = np.empty(0, dtype=np.int64)
     q_seed = q.copy()
-    # the table's samples nearest the target, searched when a restart first needs them
+    # the table's samples nearest the target, each part searched when a restart first
+    # needs it (seeds.restart_index); next_near counts the table restarts
     near = np.full(NEAREST, -1, dtype=np.int64)
-    searched = False
+    near_wide = np.full(NEAREST, -1, dtype=np.int64)
+    searched = np.zeros(2, dtype=np.bool_)
     next_near = 0
     mid_after = False     # mid-limits goes first among the restarts
     q_start = q
     if not seed_given and max_restarts != 0 and table_q.shape[0] > 0:
-        searched = True
-        if nearest_goes_first(table_p, table_R, pt, Rt, table_weight, swap_factor, mid_p,
-                              mid_R, near):
+        searched[0] = True
+        if nearest_goes_first(table_p[:split], table_R[:split], pt, Rt, table_weight,
+                              swap_factor, mid_p, mid_R, near):
             q_start = table_q[near[0]].copy()
             next_near = 1
             mid_after = True
@@ -189,12 +193,13 @@ def solve(T, q, seed_given, deadline, fixed_f, fixed_i, limited, origins, tip, a
             mid_after = False
             q_start = mid.copy()
             continue
-        if table_q.shape[0] > 0 and not searched:
-            nearest(table_p, table_R, pt, Rt, table_weight, near)
-            searched = True
-        if next_near < NEAREST and near[next_near] >= 0:
-            q_start = table_q[near[next_near]].copy()
+        row = -1
+        while row < 0 and next_near < 2 * NEAREST and table_q.shape[0] > 0:
+            row = restart_index(next_near, split, table_p, table_R, pt, Rt, table_weight,
+                                near, near_wide, searched)
             next_near += 1
+        if row >= 0:
+            q_start = table_q[row].copy()
             continue
         if not seeded and random_seed >= 0:
             seed_uniform(random_seed)
