@@ -429,15 +429,15 @@ class Solver:
         else:
             table = (np.empty((0, robot.n)), np.empty((0, 3)), np.empty((0, 9)))
             weight, swap, mid_p, mid_R = 0.0, 0.0, np.zeros(3), np.eye(3)
-        fixed_f, fixed_i = speed_mode.pack(
+        origins, tip, axes, types, _ = p.chain
+        return speed_mode.pack(
             s.seed_limit_tolerance, p.w, p.rows, p.kind, robot.lower, robot.upper,
             p.jacobian, p.step_rule, p.limit_rule, s.max_iterations, s.jacobian_refresh,
             p.params, p.zw, robot.mid, robot.max_velocity, robot.max_acceleration, weight,
             swap, mid_p, mid_R, robot._draw_low, robot._draw_span,
             s.max_restarts if s.restarts else 0,
-            -1 if s.random_seed is None else int(s.random_seed), split)
-        origins, tip, axes, types, _ = p.chain
-        return (fixed_f, fixed_i, robot.limited, origins, tip, axes, types) + table
+            -1 if s.random_seed is None else int(s.random_seed), split, robot.limited,
+            origins, tip, axes, types, *table)
 
     def _solve_speed_mode(self, target, seed, t0):
         """Speed mode in one compiled call (speed_mode.solve); the Python checks run only
@@ -448,10 +448,10 @@ class Solver:
             and target.dtype == np.float64 and target.shape == (4, 4) \
             else np.ascontiguousarray(check_target(target))
         if seed is None:
-            q_seed = robot.mid.copy()
+            q_seed = robot.mid
         elif type(seed) is np.ndarray and seed.shape == robot.mid.shape \
-                and seed.dtype == np.float64:
-            q_seed = seed.copy()
+                and seed.dtype == np.float64 and seed.flags.c_contiguous:
+            q_seed = seed      # the compiled solve clips (and wraps) a copy
         else:
             try:
                 q_seed = np.array(seed, dtype=float).reshape(-1)
@@ -459,22 +459,26 @@ class Solver:
                 q_seed = None
             if q_seed is None or q_seed.shape[0] != robot.n:
                 check_seed(robot, seed, s.seed_limit_tolerance)     # raises
-        # q_seed is clipped (and wrapped) in place
-        code, _, q, outcome, iterations, restarts, G, angle, perr = speed_mode.solve(
-            T, q_seed, seed is not None, t0 + s.timeout, *self._speed_args)
+        q = np.empty(robot.n)
+        code, _, outcome, iterations, restarts, G, angle, perr = speed_mode.solve(
+            T, q_seed, seed is not None, t0 + s.timeout, *self._speed_args, q)
         if code != speed_mode.OK:
             check_target(T)
             check_seed(robot, seed, s.seed_limit_tolerance)
             raise AssertionError(f"speed_mode.solve reported {code}; the checks passed")
-        status, message = _status(s, outcome == steps.CONVERGED, outcome, iterations,
-                                  restarts, G)
+        if outcome == steps.CONVERGED:      # _status's message, without its call
+            status, message = Status.CONVERGED, \
+                f"converged in {iterations} iterations, {restarts} restarts"
+        else:
+            status, message = _status(s, False, outcome, iterations, restarts, G)
         objective = None
         if self._problem.objective is not None:
-            objective = self._problem.objective(q, q_seed)
-        # positional: the fields' order (a keyword call costs ~0.2 us more)
-        return IKResult(q, status is Status.CONVERGED, status, iterations, restarts,
-                        float(perr), float(angle), time.perf_counter() - t0, objective,
-                        message)
+            objective = self._problem.objective(
+                q, check_seed(robot, seed, s.seed_limit_tolerance))
+        # positional: the fields' order (a keyword call costs ~0.2 us more); the errors
+        # come back from the compiled call as Python floats
+        return IKResult(q, status is Status.CONVERGED, status, iterations, restarts, perr,
+                        angle, time.perf_counter() - t0, objective, message)
 
     def warmup(self) -> None:
         """Compile (or load from numba's cache) the kernels, so that the first timed solve
@@ -523,7 +527,7 @@ class Solver:
         fixed_i = args[1].copy()
         fixed_i[6] = 0            # max_restarts: one attempt per call
         fixed_i[7] = -1           # random_seed: the generator goes on as it is
-        single = (args[0], fixed_i) + args[2:]
+        single = (args[0], fixed_i, args[2])
         T = np.ascontiguousarray(T, dtype=float)
         deadline = t0 + s.timeout
         iterations, restarts = first.iterations, first.restarts
@@ -531,8 +535,9 @@ class Solver:
                 and time.perf_counter() < deadline:
             q0 = speed_mode.draw_uniform(robot._draw_low, robot._draw_span)
             restarts += 1
-            _, _, q, outcome, it, _, G, angle, perr = speed_mode.solve(
-                T, q0, True, deadline, *single)
+            q = np.empty(robot.n)
+            _, _, outcome, it, _, G, angle, perr = speed_mode.solve(
+                T, q0, True, deadline, *single, q)
             iterations += it
             if outcome == steps.CONVERGED and self._checker.contact(q) is None:
                 return IKResult(q, True, Status.CONVERGED, iterations, restarts,

@@ -83,20 +83,26 @@ def draw_uniform(low, span):
 
 def pack(seed_tol, w, rows, kind, lower, upper, jacobian, step_rule, limit_rule, max_iter,
          refresh, params, zw, mid, vmax, amax, table_weight, swap_factor, mid_p, mid_R,
-         draw_low, draw_span, max_restarts, random_seed, split):
-    """The fixed numbers of ``solve`` in one float and one integer array: a compiled call
-    pays ~60 ns per argument, and these were 28 of them (``unpack`` reads them back)."""
+         draw_low, draw_span, max_restarts, random_seed, split, limited, origins, tip, axes,
+         types, table_q, table_p, table_R):
+    """The fixed numbers of ``solve`` in one float array, one integer array and the seed
+    table's in a third: a compiled call pays ~60-75 ns per argument, and these were 36 of
+    them (``unpack`` and ``unpack_table`` read them back)."""
     f = np.concatenate([[seed_tol, table_weight, swap_factor], mid_p, np.ravel(mid_R), w,
-                        params, zw, mid, vmax, amax, lower, upper, draw_low, draw_span])
+                        params, zw, mid, vmax, amax, lower, upper, draw_low, draw_span,
+                        np.ravel(origins), np.ravel(tip), np.ravel(axes)])
     i = np.concatenate([[kind, jacobian, step_rule, limit_rule, max_iter, refresh,
                          max_restarts, random_seed, params.shape[0], zw.shape[0],
-                         rows.shape[0], split], rows]).astype(np.int64)
-    return np.ascontiguousarray(f, dtype=np.float64), np.ascontiguousarray(i)
+                         rows.shape[0], split, table_q.shape[0]], rows, types,
+                        np.asarray(limited, dtype=np.int64)]).astype(np.int64)
+    table = np.concatenate([np.ravel(table_q), np.ravel(table_p), np.ravel(table_R)])
+    return (np.ascontiguousarray(f, dtype=np.float64), np.ascontiguousarray(i),
+            np.ascontiguousarray(table, dtype=np.float64))
 
 
 @njit(cache=True)
 def unpack(f, i, n):
-    """``pack``'s arrays as views, in its order."""
+    """``pack``'s arrays as views, in its order (``limited`` a new boolean array)."""
     n_params, n_zw, m = i[8], i[9], i[10]
     k = 15
     w = f[k:k + 6]
@@ -110,32 +116,57 @@ def unpack(f, i, n):
     lower, upper = f[k:k + n], f[k + n:k + 2 * n]
     k += 2 * n
     draw_low, draw_span = f[k:k + n], f[k + n:k + 2 * n]
+    k += 2 * n
+    origins = f[k:k + 16 * n].reshape((n, 4, 4))
+    k += 16 * n
+    tip = f[k:k + 16].reshape((4, 4))
+    k += 16
+    axes = f[k:k + 3 * n].reshape((n, 3))
+    rows = i[13:13 + m]
+    types = i[13 + m:13 + m + n]
+    limited = np.empty(n, dtype=np.bool_)
+    for a in range(n):
+        limited[a] = i[13 + m + n + a] != 0
     return (f[0], f[1], f[2], f[3:6], f[6:15].reshape((3, 3)), w, params, zw, mid, vmax,
-            amax, lower, upper, draw_low, draw_span, i[12:12 + m])
+            amax, lower, upper, draw_low, draw_span, rows, origins, tip, axes, types,
+            limited)
+
+
+@njit(cache=True)
+def unpack_table(table, rows, n):
+    """The seed table's samples, tip positions and rotations from ``pack``'s third array
+    (``rows`` samples)."""
+    a, b = rows * n, rows * (n + 3)
+    return (table[:a].reshape((rows, n)), table[a:b].reshape((rows, 3)),
+            table[b:b + 9 * rows].reshape((rows, 9)))
 
 
 @njit(cache=True, nogil=True)
-def solve(T, q, seed_given, deadline, fixed_f, fixed_i, limited, origins, tip, axes, types,
-          table_q, table_p, table_R):
-    """A speed-mode solve of target ``T`` from ``q`` (the seed when ``seed_given``, which
-    is clipped in place; else mid-limits), until ``deadline``. ``fixed_f``/``fixed_i``:
-    the solver's fixed numbers (``pack``); the chain (origins, tip, axes, types) and
-    ``limited`` as in Robot; the seed table's samples and their tip poses (0 rows: only
-    uniform restarts; the rows from ``split`` on are the whole range's part,
-    ``seeds.SeedTable``). In ``fixed_i``, max_restarts -1 restarts until the deadline and
-    random_seed -1 leaves the generator as it is.
+def solve(T, q_in, seed_given, deadline, fixed_f, fixed_i, table, q_out):
+    """A speed-mode solve of target ``T`` from ``q_in`` (the seed when ``seed_given``,
+    clipped into the limits in a copy; else mid-limits), until ``deadline``.
+    ``fixed_f``/``fixed_i``/``table``: the solver's fixed numbers (``pack``): among them
+    the chain (origins, tip, axes, types) and ``limited`` as in Robot, and the seed
+    table's samples and their tip poses (0 rows: only uniform restarts; the rows from
+    ``split`` on are the whole range's part, ``seeds.SeedTable``). In ``fixed_i``,
+    max_restarts -1 restarts until the deadline and random_seed -1 leaves the generator
+    as it is.
 
-    Returns (code, detail, q, outcome, iterations, restarts, G, angle, perr): ``code`` OK,
+    Returns (code, detail, outcome, iterations, restarts, G, angle, perr): ``code`` OK,
     or BAD_TARGET / BAD_SEED with nothing solved (``detail``: the bad joint's index). On
-    OK, ``q`` is the converged solution, or the attempt of lowest G, with continuous
-    joints wrapped; ``outcome`` is the last attempt's (steps.CONVERGED on success).
+    OK, ``q_out`` holds the converged solution, or the attempt of lowest G, with
+    continuous joints wrapped (written into the caller's array: a returned one would cost
+    ~0.6 us to box); ``outcome`` is the last attempt's (steps.CONVERGED on success).
     """
+    q = q_in.copy()
     code, _ = target_defect(T)
     if code != 0:
-        return BAD_TARGET, code, q, steps.LOCAL_MINIMUM, 0, 0, np.inf, np.inf, np.inf
+        return BAD_TARGET, code, steps.LOCAL_MINIMUM, 0, 0, np.inf, np.inf, np.inf
     n = q.shape[0]
     (seed_tol, table_weight, swap_factor, mid_p, mid_R, w, params, zw, mid, vmax, amax,
-     lower, upper, draw_low, draw_span, rows) = unpack(fixed_f, fixed_i, n)
+     lower, upper, draw_low, draw_span, rows, origins, tip, axes, types,
+     limited) = unpack(fixed_f, fixed_i, n)
+    table_q, table_p, table_R = unpack_table(table, fixed_i[12], n)
     kind, jacobian, step_rule, limit_rule = fixed_i[0], fixed_i[1], fixed_i[2], fixed_i[3]
     max_iter, refresh, max_restarts, random_seed = fixed_i[4], fixed_i[5], fixed_i[6], \
         fixed_i[7]
@@ -146,7 +177,7 @@ def solve(T, q, seed_given, deadline, fixed_f, fixed_i, limited, origins, tip, a
     if seed_given:
         bad = clip_seed(q, lower, upper, limited, seed_tol)
         if bad >= 0:
-            return BAD_SEED, bad, q, steps.LOCAL_MINIMUM, 0, 0, np.inf, np.inf, np.inf
+            return BAD_SEED, bad, steps.LOCAL_MINIMUM, 0, 0, np.inf, np.inf, np.inf
         wrap_continuous(q, limited)
     Rt = np.ascontiguousarray(T[:3, :3])
     pt = np.ascontiguousarray(T[:3, 3])
@@ -172,17 +203,19 @@ def solve(T, q, seed_given, deadline, fixed_f, fixed_i, limited, origins, tip, a
     iterations = 0
     restarts = 0
     q_best = q.copy()
+    scratch = steps.attempt_scratch(n, rows.shape[0])   # one for all the attempts
     G_best, angle_best, perr_best = np.inf, np.inf, np.inf
     outcome = steps.LOCAL_MINIMUM
     while True:
-        qa, outcome, it, G, angle, perr, _ = steps.solve_attempt(
+        qa, outcome, it, G, angle, perr, _ = steps.run_attempt(
             chain, Rt, pt, w, rows, kind, q_start, lower, upper, limited, jacobian,
             step_rule, limit_rule, max_iter, refresh, params, no_hist_G, no_hist_S,
-            steps.NO_CASE2, zw, q_seed, mid, vmax, amax, 0, deadline)
+            steps.NO_CASE2, zw, q_seed, mid, vmax, amax, 0, deadline, scratch)
         iterations += it
         if outcome == steps.CONVERGED:
             wrap_continuous(qa, limited)
-            return OK, 0, qa, outcome, iterations, restarts, G, angle, perr
+            q_out[:] = qa
+            return OK, 0, outcome, iterations, restarts, G, angle, perr
         if G < G_best:
             q_best[:] = qa
             G_best, angle_best, perr_best = G, angle, perr
@@ -206,4 +239,5 @@ def solve(T, q, seed_given, deadline, fixed_f, fixed_i, limited, origins, tip, a
         seeded = True
         q_start = draw_uniform(draw_low, draw_span)
     wrap_continuous(q_best, limited)
-    return OK, 0, q_best, outcome, iterations, restarts, G_best, angle_best, perr_best
+    q_out[:] = q_best
+    return OK, 0, outcome, iterations, restarts, G_best, angle_best, perr_best

@@ -697,9 +697,32 @@ def fresh_jacobian(chain, q, Rt, pt, w, kind, r, J, jacobian, params):
 
 
 @njit(cache=True)
+def attempt_scratch(n, m):
+    """The arrays of one attempt (``run_attempt``) for n joints and m residual rows:
+    allocated once, they serve every attempt of a solve (17 allocations an attempt
+    fewer)."""
+    k = min(m, n)
+    return (np.empty(n), np.empty(n), np.empty(6), np.empty(6), np.empty((6, n)),
+            np.empty((6, n)), np.empty((6, n)), np.zeros((max(n - 1, 1), n)), np.empty(n),
+            np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((k, k)),
+            np.empty((k, k)), np.empty(k), np.empty(n, dtype=np.bool_), np.empty((6, n)))
+
+
+@njit(cache=True)
 def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobian,
                   step_rule, limit_rule, max_iter, refresh, params, hist_G, hist_step,
                   case2, zw, q_ref, mid, vmax, amax, polish, deadline):
+    """``run_attempt`` with arrays of its own."""
+    return run_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobian,
+                       step_rule, limit_rule, max_iter, refresh, params, hist_G, hist_step,
+                       case2, zw, q_ref, mid, vmax, amax, polish, deadline,
+                       attempt_scratch(q0.shape[0], rows.shape[0]))
+
+
+@njit(cache=True)
+def run_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobian,
+                step_rule, limit_rule, max_iter, refresh, params, hist_G, hist_step,
+                case2, zw, q_ref, mid, vmax, amax, polish, deadline, scratch):
     """One run of the Section IV-D algorithm from q0: Step 1 (the Jacobian), Step 2 Case 1
     (generalized inverse, eqs. 15-17) or, with ``case2``, Case 2 (the partitioned
     Jacobian and the minimisation of Z = zw . (M1, M2, M3, -manipulability) over the
@@ -716,31 +739,18 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
 
     The attempt stops at the wall-clock ``deadline`` (seconds of ``time.perf_counter``).
     Returns (q, outcome, iterations, G, angle, perr, Z); Z is NaN without ``case2``.
-    ``hist_G``/``hist_step`` record each iteration when they have room.
+    ``hist_G``/``hist_step`` record each iteration when they have room. ``scratch``:
+    ``attempt_scratch``'s arrays (the returned q may be one of them).
     """
-    n = q0.shape[0]
-    q = q0.copy()
-    qn = np.empty(n)
-    r = np.empty(6)
-    rn = np.empty(6)
-    J = np.empty((6, n))
-    Jn = np.empty((6, n))
-    Jz = np.empty((6, n))
-    steps = np.zeros((max(n - 1, 1), n))
-    n_steps = 0
+    # the iterate and the trial point, their residuals and Jacobians (the buffers swap on
+    # each accepted step), Broyden's kept steps, the best converged point (Case 2), and
     # the Case 1 iteration's scratch, so that a step allocates nothing: J^T r (of J, and
     # of J with held joints' columns zeroed), the correction, the trial step, the Gram
     # matrix of eqs. 15-17 and its factor
-    g = np.empty(n)
-    g_held = np.empty(n)
-    d_nr = np.empty(n)
-    d_step = np.empty(n)
-    k_gram = min(rows.shape[0], n)
-    A_gram = np.empty((k_gram, k_gram))
-    L_gram = np.empty((k_gram, k_gram))
-    y_gram = np.empty(k_gram)
-    held = np.empty(n, dtype=np.bool_)
-    J_held = np.empty((6, n))
+    (q, qn, r, rn, J, Jn, Jz, steps, q_best, g, g_held, d_nr, d_step, A_gram, L_gram,
+     y_gram, held, J_held) = scratch
+    q[:] = q0
+    n_steps = 0
     # with the analytic Jacobian, every trial point gets its Jacobian along with its FK
     trial_jacobian = jacobian == ANALYTIC
     G, angle, perr = fresh_jacobian(chain, q, Rt, pt, w, kind, r, J, jacobian, params)
@@ -753,7 +763,7 @@ def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacob
     box = params[P_DMAX]
     # the best converged point of a Case 2 attempt (self-motion polishing)
     have_best = False
-    q_best = q0.copy()
+    q_best[:] = q0
     G_best, angle_best, perr_best, Z_best = 0.0, 0.0, 0.0, np.inf
     rounds = 0
     halvings = 0
