@@ -340,3 +340,30 @@ def test_motion_time_against_hand_values():
     q_start = robot.mid.copy()
     assert M1(q_start + np.array([0.1, -1.0, 0.0, 0.4]), q_start) == pytest.approx(0.7)
     assert M1(q_start + np.array([0.1, 0.0, 0.0, 0.4]), q_start) == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize("name, options", [
+    ("panda", {}), ("ur5", {}), ("puma560", {}), ("panda", {"residual": "euler"}),
+    ("ur5", {"limit_strategy": "clamp"}), ("ur5", {"position_only": True})])
+def test_the_compiled_default_attempt_is_the_general_one_step_for_step(robots, name,
+                                                                       options):
+    """Speed mode's solve runs steps.trust_region_attempt (Case 1, the analytic Jacobian,
+    the trust region, in less code); the Python loop, taken with history=True, runs the
+    general steps.run_attempt. With the restarts' generator seeded, the two must give the
+    same answers bit for bit: the same iterates, iterations, restarts and outcome."""
+    from ros2_residual_ik import Solver
+    robot = robots[name]
+    fast = Solver(robot, timeout=1.0, random_seed=7, max_restarts=12, **options)
+    loop = Solver(robot, timeout=1.0, random_seed=7, max_restarts=12, history=True,
+                  **options)
+    assert fast._speed_args is not None and loop._speed_args is None
+    rng = np.random.default_rng(11)
+    for _ in range(25):
+        T = robot.fk(robot.random_q(rng))
+        seed = robot.random_q(rng)
+        a, b = fast.solve(T, seed=seed), loop.solve(T, seed=seed)
+        assert (a.success, a.status, a.iterations, a.restarts) == \
+            (b.success, b.status, b.iterations, b.restarts)
+        np.testing.assert_array_equal(a.q, b.q)
+        assert a.position_error == b.position_error
+        assert a.orientation_error == b.orientation_error

@@ -910,3 +910,58 @@ def run_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobia
             objective_value(zw, q, q_ref, mid, vmax, amax, chain, Jz)
         return q, CONVERGED, k, G, angle, perr, Z
     return q, outcome, k, G, angle, perr, np.nan
+
+
+@njit(cache=True)
+def trust_region_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited,
+                         limit_rule, max_iter, params, deadline, scratch):
+    """``run_attempt`` for what speed mode runs by default: Case 1 (eqs. 15-17), the
+    analytic Jacobian (Appendix I) and the trust region (Steps 3-6, eqs. 33-40), with no
+    history. The same iteration, step for step, without the branches and the code of the
+    other step rules, Jacobians and Case 2, so that a solve runs less code: it is what a
+    solve pays for after other work has taken the caches (the benchmark's check between
+    two solves). Returns (q, outcome, iterations, G, angle, perr)."""
+    (q, qn, r, rn, J, Jn, _, _, _, g, g_held, d_nr, d_step, A_gram, L_gram, y_gram, held,
+     J_held) = scratch
+    q[:] = q0
+    G, angle, perr = evaluate(chain, q, Rt, pt, w, kind, r, J, True)
+    delta = -1.0
+    xi = params[P_XI]
+    window = max(1, int(params[P_STALL]))
+    G_window = G
+    k = 0
+    while k < max_iter:
+        if converged(G, angle, perr, r, params):          # Step 7, eq. 41
+            return q, CONVERGED, k, G, angle, perr
+        if monotonic() > deadline:
+            return q, DEADLINE, k, G, angle, perr
+        if stalled(k, G, G_window, window):
+            return q, LOCAL_MINIMUM, k, G, angle, perr
+        if k % window == 0:
+            G_window = G
+        jt_r_into(J, r, g)
+        if local_minimum(G, 2.0 * np.sqrt(norm2(g)), xi):  # eq. 34
+            return q, LOCAL_MINIMUM, k, G, angle, perr
+        if delta < 0.0:
+            delta = initial_radius(J, g, params)
+        Ja = J
+        ga = g
+        if bounded_correction_into(J, r, rows, q, lower, upper, limited, held, J_held,
+                                   A_gram, L_gram, y_gram, d_nr):
+            Ja = J_held
+            jt_r_into(Ja, r, g_held)
+            ga = g_held
+        ok, Gn, angn, pn, delta, _ = trust_region_step(
+            chain, q, d_nr, r, Ja, G, delta, Rt, pt, w, kind, lower, upper, limited,
+            limit_rule, params, qn, rn, Jn, True, ga, d_step)
+        k += 1
+        if not ok:
+            return q, LOCAL_MINIMUM, k, G, angle, perr
+        # accept q^(k+1) (eq. 9): the trial point's buffers, its Jacobian with them
+        G, angle, perr = Gn, angn, pn
+        J, Jn = Jn, J
+        q, qn = qn, q
+        r, rn = rn, r
+    if converged(G, angle, perr, r, params):
+        return q, CONVERGED, k, G, angle, perr
+    return q, MAX_ITERATIONS, k, G, angle, perr
