@@ -630,8 +630,9 @@ def _sci(x):
     return "–" if x is None else f"{x:.3g}"
 
 
-#: The issue's targets, checked in the ratio table: median ours/peer, p99 ours/RTB.
-TARGETS = {"success": 0.999, "median_vs_rtb": 0.6, "median_vs_trac_ik": 0.3,
+#: The issue's targets, checked in the ratio table: median ours/peer, p99 ours/RTB
+#: (issue 20's; issue 8's were 0.6x RTB and 0.3x TRAC-IK).
+TARGETS = {"success": 0.999, "median_vs_rtb": 0.5, "median_vs_trac_ik": 0.15,
            "p99_vs_rtb": 1.0}
 
 
