@@ -349,7 +349,7 @@ def test_the_compiled_default_attempt_is_the_general_one_step_for_step(robots, n
                                                                        options):
     """Speed mode's solve runs steps.trust_region_attempt (Case 1, the analytic Jacobian,
     the trust region, in less code); the Python loop, taken with history=True, runs the
-    general steps.run_attempt. With the restarts' generator seeded, the two must give the
+    general steps.solve_attempt. With the restarts' generator seeded, the two must give the
     same answers bit for bit: the same iterates, iterations, restarts and outcome."""
     from ros2_residual_ik import Solver
     robot = robots[name]

@@ -203,9 +203,10 @@ def solve(T, q_in, seed_given, deadline, fixed_f, fixed_i, table, q_out):
     iterations = 0
     restarts = 0
     q_best = q.copy()
-    scratch = steps.attempt_scratch(n, rows.shape[0])   # one for all the attempts
-    # the defaults' attempt, in less code (steps.trust_region_attempt)
+    # the defaults' attempt, in less code (steps.trust_region_attempt), with one set of
+    # arrays for all the attempts
     plain = step_rule == steps.TRUST_REGION and jacobian == steps.ANALYTIC
+    scratch = steps.attempt_scratch(n, rows.shape[0])
     G_best, angle_best, perr_best = np.inf, np.inf, np.inf
     outcome = steps.LOCAL_MINIMUM
     while True:
@@ -213,11 +214,11 @@ def solve(T, q_in, seed_given, deadline, fixed_f, fixed_i, table, q_out):
             qa, outcome, it, G, angle, perr = steps.trust_region_attempt(
                 chain, Rt, pt, w, rows, kind, q_start, lower, upper, limited, limit_rule,
                 max_iter, params, deadline, scratch)
-        else:
-            qa, outcome, it, G, angle, perr, _ = steps.run_attempt(
+        else:       # another step rule or Jacobian: the general attempt, arrays its own
+            qa, outcome, it, G, angle, perr, _ = steps.solve_attempt(
                 chain, Rt, pt, w, rows, kind, q_start, lower, upper, limited, jacobian,
                 step_rule, limit_rule, max_iter, refresh, params, no_hist_G, no_hist_S,
-                steps.NO_CASE2, zw, q_seed, mid, vmax, amax, 0, deadline, scratch)
+                steps.NO_CASE2, zw, q_seed, mid, vmax, amax, 0, deadline)
         iterations += it
         if outcome == steps.CONVERGED:
             wrap_continuous(qa, limited)

@@ -698,9 +698,9 @@ def fresh_jacobian(chain, q, Rt, pt, w, kind, r, J, jacobian, params):
 
 @njit(cache=True)
 def attempt_scratch(n, m):
-    """The arrays of one attempt (``run_attempt``) for n joints and m residual rows:
-    allocated once, they serve every attempt of a solve (17 allocations an attempt
-    fewer)."""
+    """The arrays of one attempt (``solve_attempt``, ``trust_region_attempt``) for n joints
+    and m residual rows: speed mode allocates them once, for every attempt of a solve
+    (17 allocations an attempt fewer)."""
     k = min(m, n)
     return (np.empty(n), np.empty(n), np.empty(6), np.empty(6), np.empty((6, n)),
             np.empty((6, n)), np.empty((6, n)), np.zeros((max(n - 1, 1), n)), np.empty(n),
@@ -712,17 +712,6 @@ def attempt_scratch(n, m):
 def solve_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobian,
                   step_rule, limit_rule, max_iter, refresh, params, hist_G, hist_step,
                   case2, zw, q_ref, mid, vmax, amax, polish, deadline):
-    """``run_attempt`` with arrays of its own."""
-    return run_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobian,
-                       step_rule, limit_rule, max_iter, refresh, params, hist_G, hist_step,
-                       case2, zw, q_ref, mid, vmax, amax, polish, deadline,
-                       attempt_scratch(q0.shape[0], rows.shape[0]))
-
-
-@njit(cache=True)
-def run_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobian,
-                step_rule, limit_rule, max_iter, refresh, params, hist_G, hist_step,
-                case2, zw, q_ref, mid, vmax, amax, polish, deadline, scratch):
     """One run of the Section IV-D algorithm from q0: Step 1 (the Jacobian), Step 2 Case 1
     (generalized inverse, eqs. 15-17) or, with ``case2``, Case 2 (the partitioned
     Jacobian and the minimisation of Z = zw . (M1, M2, M3, -manipulability) over the
@@ -739,8 +728,7 @@ def run_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobia
 
     The attempt stops at the wall-clock ``deadline`` (seconds of ``time.perf_counter``).
     Returns (q, outcome, iterations, G, angle, perr, Z); Z is NaN without ``case2``.
-    ``hist_G``/``hist_step`` record each iteration when they have room. ``scratch``:
-    ``attempt_scratch``'s arrays (the returned q may be one of them).
+    ``hist_G``/``hist_step`` record each iteration when they have room.
     """
     # the iterate and the trial point, their residuals and Jacobians (the buffers swap on
     # each accepted step), Broyden's kept steps, the best converged point (Case 2), and
@@ -748,7 +736,7 @@ def run_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobia
     # of J with held joints' columns zeroed), the correction, the trial step, the Gram
     # matrix of eqs. 15-17 and its factor
     (q, qn, r, rn, J, Jn, Jz, steps, q_best, g, g_held, d_nr, d_step, A_gram, L_gram,
-     y_gram, held, J_held) = scratch
+     y_gram, held, J_held) = attempt_scratch(q0.shape[0], rows.shape[0])
     q[:] = q0
     n_steps = 0
     # with the analytic Jacobian, every trial point gets its Jacobian along with its FK
@@ -915,12 +903,13 @@ def run_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited, jacobia
 @njit(cache=True)
 def trust_region_attempt(chain, Rt, pt, w, rows, kind, q0, lower, upper, limited,
                          limit_rule, max_iter, params, deadline, scratch):
-    """``run_attempt`` for what speed mode runs by default: Case 1 (eqs. 15-17), the
+    """``solve_attempt`` for what speed mode runs by default: Case 1 (eqs. 15-17), the
     analytic Jacobian (Appendix I) and the trust region (Steps 3-6, eqs. 33-40), with no
     history. The same iteration, step for step, without the branches and the code of the
     other step rules, Jacobians and Case 2, so that a solve runs less code: it is what a
     solve pays for after other work has taken the caches (the benchmark's check between
-    two solves). Returns (q, outcome, iterations, G, angle, perr)."""
+    two solves). ``scratch``: ``attempt_scratch``'s arrays, one of which is the returned
+    q. Returns (q, outcome, iterations, G, angle, perr)."""
     (q, qn, r, rn, J, Jn, _, _, _, g, g_held, d_nr, d_step, A_gram, L_gram, y_gram, held,
      J_held) = scratch
     q[:] = q0
