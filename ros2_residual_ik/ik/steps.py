@@ -292,35 +292,6 @@ def newton_correction(J, r, rows):
 
 
 @njit(cache=True)
-def bounded_correction(J, r, rows, q, lower, upper, limited):
-    """Beyond the paper: joints that sit on a limit and whose Newton correction points
-    further out are held (their Jacobian column set to zero) and the correction is
-    recomputed for the others, so that the free joints do the work instead of the step
-    collapsing against the limit. Returns the correction and the Jacobian it used."""
-    d = newton_correction(J, r, rows)
-    n = q.shape[0]
-    Ja = J
-    held = np.zeros(n, dtype=np.bool_)
-    for _ in range(n):
-        changed = False
-        for i in range(n):
-            if limited[i] and not held[i] and (
-                    (d[i] > 0.0 and q[i] >= upper[i] - 1e-12)
-                    or (d[i] < 0.0 and q[i] <= lower[i] + 1e-12)):
-                held[i] = True
-                changed = True
-        if not changed:
-            break
-        if Ja is J:
-            Ja = J.copy()
-        for i in range(n):
-            if held[i]:
-                Ja[:, i] = 0.0
-        d = newton_correction(Ja, r, rows)
-    return d, Ja
-
-
-@njit(cache=True)
 def _factor_gram(A, L):
     """Cholesky of the Gram matrix A into L (the pivot floor of ``cholesky_solve``); when
     A is singular, of A + lambda I as ``_damped`` (A's diagonal is changed in place)."""
@@ -413,6 +384,24 @@ def bounded_correction_into(J, r, rows, q, lower, upper, limited, held, Jh, A, L
                     Jh[a, i] = 0.0
         newton_correction_into(Jh, r, rows, A, L, y, d)
     return used
+
+
+@njit(cache=True)
+def bounded_correction(J, r, rows, q, lower, upper, limited):
+    """Beyond the paper: joints that sit on a limit and whose Newton correction points
+    further out are held (their Jacobian column set to zero) and the correction is
+    recomputed for the others, so that the free joints do the work instead of the step
+    collapsing against the limit. ``bounded_correction_into`` with scratch of its own.
+    Returns the correction and the Jacobian it used."""
+    n = q.shape[0]
+    k = min(rows.shape[0], n)
+    d = np.empty(n)
+    Jh = np.empty((J.shape[0], n))
+    held = np.empty(n, dtype=np.bool_)
+    if bounded_correction_into(J, r, rows, q, lower, upper, limited, held, Jh,
+                               np.empty((k, k)), np.empty((k, k)), np.empty(k), d):
+        return d, Jh
+    return d, J.copy()
 
 
 @njit(cache=True)
