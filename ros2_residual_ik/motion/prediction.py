@@ -343,13 +343,12 @@ def plan_on_stream(stream: TargetStream, state_at: Callable[[int], MotionState],
             if found is not None:
                 lag, takeover = lower, joined
                 break
+    repeats = stream.along is not None and lag == stream.lag   # lag is settled here
     if found is None:
         # right after the running motion, when that one ran along the same curve; else
         # late enough to reach the controller before it diverges from the running motion
-        repeats = stream.along is not None and lag == stream.lag
         takeover = max(tick, stream.along) if repeats else joined
         start, found = along_curve(lag, takeover)
-    repeats = stream.along is not None and lag == stream.lag
     along = found is not None
     if along:
         motion, on_curve = found
